@@ -3,11 +3,11 @@
 Prints, measured side by side in this run, the cost per simulated second of
   (a) the simulation itself: simulate() of 1 s at 3500 rpm with 25 us RK4 steps on the 10 kHz
       sample clock (the baseline, the model work the loop must do anyway);
-  (b) MCAP logging (bridges.mcap.McapWriter, JSON, zstd, small chunks, timed flush) of one
+  (b) MCAP logging (bridges.mcap_io.McapWriter, JSON, zstd, small chunks, timed flush) of one
       second of the twin's outputs: /twin/state at 1 kHz, /twin/estimate at 100 Hz,
       /twin/status at 10 Hz, and the inputs passed through: 100 accelerometer blocks of
       100 x 4 samples, /drive/speed and /drive/torque at 1 kHz each;
-  (c) Rerun logging (bridges.rerun.RerunLogger to an .rrd file) of the same samples in 10 Hz
+  (c) Rerun logging (bridges.rerun_log.RerunLogger to an .rrd file) of the same samples in 10 Hz
       batches, as the loop sends them: the time spent in the calls (what blocks the loop) and
       the time to the end of the final flush (the background encoding included);
 and the ratios of (b) and (c) to (a). Best of several repeats (the machine is shared).
@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from bridges.mcap import McapWriter
-from bridges.rerun import RerunLogger
+from bridges.mcap_io import McapWriter
+from bridges.rerun_log import RerunLogger
 from twin.drives import Drive
 from twin.model import build_model
 from twin.params import song2025

@@ -18,9 +18,9 @@ import time
 import zenoh
 
 from bridges import codec
-from bridges import zenoh as bz
-from bridges.mcap import McapWriter
-from bridges.rerun import RerunLogger
+from bridges import zenoh_io as bz
+from bridges.mcap_io import McapWriter
+from bridges.rerun_log import RerunLogger
 from twin.loop import OutputBatch
 from twin.signals import Estimate, Status, TwinState
 

@@ -15,8 +15,8 @@ from collections.abc import Iterator
 import zenoh
 
 from bridges import codec
-from bridges import zenoh as bz
-from bridges.mcap import RawMessage, read_raw
+from bridges import zenoh_io as bz
+from bridges.mcap_io import RawMessage, read_raw
 from twin.loop import INPUT_TYPES, Rejection, SourceEvent
 
 INPUT_TOPICS = tuple(k.TOPIC for k in INPUT_TYPES)
@@ -82,7 +82,7 @@ class ZenohSource:
 
 def iter_recording(path: str | os.PathLike[str]) -> Iterator[RawMessage]:
     """The input messages of a recording (raw payloads), in log-time order."""
-    from bridges.mcap import NotMcapError
+    from bridges.mcap_io import NotMcapError
 
     if not os.path.exists(path):
         raise FileNotFoundError(f"no such recording: {os.fspath(path)}")

@@ -89,7 +89,7 @@ def _plant_command(args: argparse.Namespace, recording: Path | None, endpoint: s
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges import zenoh as bz
+    from bridges import zenoh_io as bz
 
     setup_logging(args.verbose)
     recording = find_recording(args.recording)

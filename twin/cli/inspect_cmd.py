@@ -18,8 +18,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges.inspect import format_inspection, inspect_file
-    from bridges.mcap import NotMcapError
+    from bridges.inspection import format_inspection, inspect_file
+    from bridges.mcap_io import NotMcapError
 
     if not os.path.exists(args.file):
         raise CliError(f"no such file: {args.file}")

@@ -79,7 +79,7 @@ def _simulated(args: argparse.Namespace) -> tuple[Iterator[object], str]:
 
 
 def _recorded(path: str) -> tuple[list, str]:
-    from bridges.mcap import NotMcapError
+    from bridges.mcap_io import NotMcapError
     from bridges.sources import iter_recording
 
     try:
@@ -94,7 +94,7 @@ def _recorded(path: str) -> tuple[list, str]:
 def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
     """Open a session, announce the plant, pace and publish; returns the messages sent."""
     from bridges import codec
-    from bridges import zenoh as bz
+    from bridges import zenoh_io as bz
 
     if args.drive:
         items, what = _recorded(args.drive)

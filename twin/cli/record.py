@@ -236,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
     if not os.path.isdir(out_dir):
         raise CliError(f"output directory {out_dir} does not exist")
 
-    from bridges.mcap import McapWriter, install_signal_handlers, uninstall_signal_handlers
+    from bridges.mcap_io import McapWriter, install_signal_handlers, uninstall_signal_handlers
 
     plant = Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
                   accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
@@ -276,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
 
     logger = None
     if args.rrd:
-        from bridges.rerun import RerunLogger
+        from bridges.rerun_log import RerunLogger
 
         logger = RerunLogger(rrd_path=args.rrd,
                              recording_id=f"twin-record-{args.profile}-{args.seed}")

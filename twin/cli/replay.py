@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges.mcap import NotMcapError
+    from bridges.mcap_io import NotMcapError
     from bridges.sources import McapSource
 
     setup_logging(args.verbose)

@@ -55,7 +55,7 @@ def add_zenoh_args(p: argparse.ArgumentParser, role: str) -> None:
 def zenoh_config(args: argparse.Namespace, role: str):
     """The session config: isolated on loopback unless a config file or endpoints say more."""
     from bridges import codec
-    from bridges import zenoh as bz
+    from bridges import zenoh_io as bz
 
     try:
         codec.validate_prefix(args.prefix)

@@ -117,7 +117,7 @@ def write_outputs(result: SimulationResult, params, args: argparse.Namespace, mo
                   drive: Drive) -> None:
     clearance = params.bearing.clearance_m
     if args.mcap:
-        from bridges.mcap import McapWriter
+        from bridges.mcap_io import McapWriter
 
         meta = {"command": "twin simulate", "model": result.model_kind,
                 "speed_rpm": repr(result.speed_rpm), "version": __version__}
@@ -126,7 +126,7 @@ def write_outputs(result: SimulationResult, params, args: argparse.Namespace, mo
             for s in twin_states(result, clearance):
                 w.write(s)
     if args.rrd:
-        from bridges.rerun import RerunLogger
+        from bridges.rerun_log import RerunLogger
 
         t_ns = np.round(result.t_s * 1e9).astype(np.int64)
         with RerunLogger(rrd_path=args.rrd) as log:

@@ -19,7 +19,7 @@ import pytest
 import zenoh
 
 from bridges import codec
-from bridges import zenoh as bz
+from bridges import zenoh_io as bz
 from twin.signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, Status, TorqueSample
 
 pytestmark = pytest.mark.timeout(30)
@@ -190,7 +190,7 @@ def test_status_publisher_drops_data_publishers_block():
 PUBLISHER_SCRIPT = """
     import sys
     from bridges import codec
-    from bridges import zenoh as bz
+    from bridges import zenoh_io as bz
     from twin.signals import SpeedSample
 
     endpoint, n = sys.argv[1], int(sys.argv[2])
@@ -226,7 +226,7 @@ def test_pub_sub_across_processes():
 def test_through_a_router_with_clients():
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
     router = subprocess.Popen(
-        [sys.executable, "-m", "bridges.zenoh", "--router", endpoint],
+        [sys.executable, "-m", "bridges.zenoh_io", "--router", endpoint],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -276,7 +276,7 @@ def test_in_process_router():
 
 TOKEN_SCRIPT = """
     import sys, time
-    from bridges import zenoh as bz
+    from bridges import zenoh_io as bz
 
     endpoint, key = sys.argv[1], sys.argv[2]
     with bz.open_session(bz.make_config(connect=[endpoint])) as session:
@@ -350,7 +350,7 @@ def test_isolation_between_pairs():
 
 def test_the_protocol_documents_example_feeds_valid_messages():
     """The plain-zenoh example in docs/protocol.md runs and every message it sends decodes."""
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
     section = doc.split("## Feeding the twin", 1)[1]
     example = section.split("```python\n", 1)[1].split("```", 1)[0]
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())

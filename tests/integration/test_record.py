@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import shlex
@@ -10,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridges.mcap import is_finished, read_attachments, read_metadata, read_raw, read_samples
+from bridges.mcap_io import is_finished, read_attachments, read_metadata, read_raw, read_samples
 from twin.cli import main
 from twin.meshing import mesh_state
 from twin.params import SystemParams
 from twin.signals import AccelBlock, SpeedSample, TorqueSample, TruthState
 
-RECORDINGS = Path(__file__).resolve().parent.parent / "recordings"
+RECORDINGS = Path(__file__).resolve().parents[2] / "recordings"
 README = RECORDINGS / "README.md"
 SHORT = ["record", "--profile", "steps", "--speed-rpm", "3500", "--duration-s", "0.3",
          "--bearing-clearance-um", "20", "--seed", "5", "--settle-s", "0.1"]
@@ -67,7 +68,7 @@ def test_a_recording_holds_its_drive_truth_and_parameters(tmp_path):
 def test_rerun_log_agrees_with_the_mcap(tmp_path):
     rrd = tmp_path / "r.rrd"
     path = _record(tmp_path, "r.mcap", ["--rrd", str(rrd)])
-    from bridges.rerun import read_series
+    from bridges.rerun_log import read_series
 
     series = read_series(rrd)
     truths = [s for s in read_samples(path, topics="truth/state")]
@@ -78,7 +79,7 @@ def test_rerun_log_agrees_with_the_mcap(tmp_path):
     assert t_sp.size == 301 and np.all(v_sp == 3500.0)
     t_acc, _ = series["/sensors/accel/a_xp"]
     assert np.all(np.diff(t_acc) == 500_000)  # 10 kHz decimated to 2 kHz
-    from bridges.rerun import chunk_times_ns, read_rrd
+    from bridges.rerun_log import chunk_times_ns, read_rrd
 
     view_times = {}
     for entity, batch in read_rrd(rrd).chunks:
@@ -150,9 +151,10 @@ def test_shipped_recording_matches_its_readme(row):
 @pytest.mark.parametrize("row", ROWS, ids=[r["file"] for r in ROWS])
 def test_shipped_recording_comes_from_its_readme_command(row, tmp_path):
     """The file's recorded arguments are the README command's, and re-recording its first
-    0.3 s gives the same messages byte for byte: for a constant drive every stream (speed with
-    its shaft angle, torque, accelerometers, truth), so the shipped files are what the current
-    model computes (regenerate them with recordings/README.md's commands when it changes);
+    0.3 s gives the same messages, values to 1e-9 relative: for a constant drive every stream
+    (speed with its shaft angle, torque, accelerometers, truth), so the shipped files are what
+    the current model computes (regenerate them with recordings/README.md's commands when it
+    changes);
     for a run-up, whose ramp scales with the duration, the drive before the ramp."""
     from twin.cli import build_parser
     from twin.cli.record import recording_arguments
@@ -179,7 +181,66 @@ def test_shipped_recording_comes_from_its_readme_command(row, tmp_path):
     shipped = list(read_raw(RECORDINGS / row["file"], end_ns=end, topics=topics))
     drive_msgs = [m for m in fresh if m.topic in ("/drive/speed", "/drive/torque")]
     assert len(drive_msgs) == 2 * end // 1_000_000
-    assert fresh == shipped
+    # Same messages in the same order; values equal to a tight relative tolerance, not byte
+    # for byte: compiled float code rounds differently on another CPU (byte identity on one
+    # machine is test_same_arguments_give_the_same_file_byte_for_byte's business).
+    assert [(m.topic, m.log_time_ns, m.schema_name) for m in fresh] == [
+        (m.topic, m.log_time_ns, m.schema_name) for m in shipped]
+    assert_same_values(_decoded(fresh), _decoded(shipped), rtol=RECORDING_RTOL)
+
+
+RECORDING_RTOL = 1e-9
+
+
+def _decoded(messages) -> list[object]:
+    from bridges.codec import TOPIC_KINDS, decode
+
+    return [decode(TOPIC_KINDS[m.topic.lstrip("/")], m.payload) for m in messages]
+
+
+def assert_same_values(a: list[object], b: list[object], rtol: float) -> None:
+    """Field by field: integers, strings and types exactly; floats to ``rtol`` of the largest
+    magnitude the field takes in the stream (so noise-sized values near zero are judged on
+    the signal's scale, not their own)."""
+    assert [type(x) for x in a] == [type(x) for x in b]
+    names = {type(x): [f.name for f in dataclasses.fields(x)] for x in a}
+    for kind, fields in names.items():
+        xa = [x for x in a if type(x) is kind]
+        xb = [x for x in b if type(x) is kind]
+        for name in fields:
+            va = [getattr(x, name) for x in xa]
+            vb = [getattr(x, name) for x in xb]
+            floats = [v for v in va if isinstance(v, float | np.ndarray)]
+            if not floats:
+                assert va == vb, f"{kind.__name__}.{name}"
+                continue
+            if any(v is None for v in va + vb):
+                assert [v is None for v in va] == [v is None for v in vb], name
+                va = [v for v in va if v is not None]
+                vb = [v for v in vb if v is not None]
+            fa = np.concatenate([np.ravel(np.asarray(v, float)) for v in va])
+            fb = np.concatenate([np.ravel(np.asarray(v, float)) for v in vb])
+            scale = float(np.max(np.abs(fb))) if fb.size else 0.0
+            np.testing.assert_allclose(fa, fb, rtol=rtol, atol=rtol * scale,
+                                       err_msg=f"{kind.__name__}.{name}")
+
+
+def test_value_comparison_tolerates_last_bits_and_catches_real_changes():
+    from twin.signals import TruthState
+
+    base = list(read_samples(RECORDINGS / ROWS[0]["file"], end_ns=20_000_000,
+                             topics=["truth/state", "sensors/accel"]))
+    last_bit = [dataclasses.replace(x, center_distance_m=np.nextafter(x.center_distance_m, 1.0))
+                if isinstance(x, TruthState) else x for x in base]
+    assert_same_values(last_bit, base, rtol=RECORDING_RTOL)
+    moved = [dataclasses.replace(x, center_distance_m=x.center_distance_m * (1 + 1e-7))
+             if isinstance(x, TruthState) else x for x in base]
+    with pytest.raises(AssertionError, match="center_distance_m"):
+        assert_same_values(moved, base, rtol=RECORDING_RTOL)
+    noisy = [dataclasses.replace(x, samples=x.samples + 1e-3)
+             if isinstance(x, AccelBlock) else x for x in base]
+    with pytest.raises(AssertionError, match="samples"):
+        assert_same_values(noisy, base, rtol=RECORDING_RTOL)
 
 
 @pytest.mark.parametrize("change, message", [

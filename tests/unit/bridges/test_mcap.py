@@ -17,7 +17,7 @@ import pytest
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 
-from bridges import mcap as bm
+from bridges import mcap_io as bm
 from twin import signals as sig
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -144,7 +144,7 @@ def test_truncated_file_recovers_up_to_the_cut(tmp_path):
 _CHILD = textwrap.dedent(
     """
     import json, sys, time
-    from bridges import mcap as bm
+    from bridges import mcap_io as bm
 
     path, mode = sys.argv[1], sys.argv[2]
     if mode == "term":
@@ -420,7 +420,7 @@ def test_finish_from_another_thread_while_writing(tmp_path):
 
 
 def test_fast_message_records_are_the_librarys_bytes(tmp_path):
-    """bridges.mcap writes Message records with one pack; the file must be byte-identical to
+    """bridges.mcap_io writes Message records with one pack; the file must be byte-identical to
     what the mcap library's own record writer produces."""
     import mcap.writer as mw
     from mcap.records import Message

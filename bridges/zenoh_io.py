@@ -17,7 +17,7 @@ The default configuration is isolated: no multicast or gossip scouting, listen a
 only on the endpoints given, nothing bound beyond 127.0.0.1 unless asked. Users bring their
 own network set-up (routers, TLS, authentication) as a Zenoh config file.
 
-``python -m bridges.zenoh --router tcp/127.0.0.1:7447`` runs a Zenoh router (the Python package
+``python -m bridges.zenoh_io --router tcp/127.0.0.1:7447`` runs a Zenoh router (the Python package
 can act as one; there is no separate router executable on PyPI).
 """
 
@@ -356,7 +356,7 @@ def run_router(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m bridges.zenoh", description="Zenoh helpers of the gear twin."
+        prog="python -m bridges.zenoh_io", description="Zenoh helpers of the gear twin."
     )
     parser.add_argument(
         "--router",

@@ -148,7 +148,7 @@ def _add_object(st: _Stream, obj: dict, log_time_ns: int) -> None:
 
 
 def _inspect_mcap(path: str) -> dict[str, Any]:
-    from bridges.mcap import RecoveredFileWarning, read_raw
+    from bridges.mcap_io import RecoveredFileWarning, read_raw
 
     streams: dict[str, _Stream] = {}
     recovered = False
@@ -183,7 +183,7 @@ def _inspect_mcap(path: str) -> dict[str, Any]:
 
 
 def _inspect_rrd(path: str) -> dict[str, Any]:
-    from bridges.rerun import chunk_scalars, chunk_times_ns, read_rrd
+    from bridges.rerun_log import chunk_scalars, chunk_times_ns, read_rrd
 
     contents = read_rrd(path)
     streams: dict[str, _Stream] = {}
@@ -215,7 +215,7 @@ def inspect_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Summarise a ``.mcap`` or ``.rrd`` file (see the module docstring for the layout).
 
     The kind is told by the file's magic bytes, not its name. Raises ``FileNotFoundError``,
-    or ``ValueError`` (:class:`bridges.mcap.NotMcapError` for MCAP-named files) for a file
+    or ``ValueError`` (:class:`bridges.mcap_io.NotMcapError` for MCAP-named files) for a file
     that is neither.
     """
     path = os.fspath(path)

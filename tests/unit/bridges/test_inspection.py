@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from bridges import mcap as bm
-from bridges import rerun as br
-from bridges.inspect import format_inspection, inspect_file
+from bridges import mcap_io as bm
+from bridges import rerun_log as br
+from bridges.inspection import format_inspection, inspect_file
 from twin import signals as sig
 
 

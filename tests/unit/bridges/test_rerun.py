@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridges import rerun as br
+from bridges import rerun_log as br
 from twin import signals as sig
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -226,7 +226,7 @@ def test_killed_writer_rrd_is_still_readable(tmp_path):
     path = tmp_path / "killed.rrd"
     code = (
         "import sys, time, numpy as np\n"
-        "from bridges.rerun import RerunLogger\n"
+        "from bridges.rerun_log import RerunLogger\n"
         "lg = RerunLogger(rrd_path=sys.argv[1])\n"
         "t = np.arange(3000, dtype=np.int64) * 1000\n"
         "lg.log_series('/a', t, t * 0.5)\n"

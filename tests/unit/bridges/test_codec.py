@@ -28,7 +28,7 @@ from twin.signals import (
     TwinState,
 )
 
-PROTOCOL_DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
+PROTOCOL_DOC = Path(__file__).resolve().parents[3] / "docs" / "protocol.md"
 
 
 @pytest.fixture(params=["orjson", "stdlib"])

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from bridges import codec
-from bridges import mcap as bm
-from bridges import zenoh as bz
+from bridges import mcap_io as bm
+from bridges import zenoh_io as bz
 from bridges.sinks import McapSink, ZenohSink
 from bridges.sources import McapSource, ZenohSource
 from twin.cli import main as cli_main
@@ -33,7 +33,7 @@ from twin.tracking import OpenLoopTracker
 
 pytestmark = pytest.mark.timeout(120)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RECORDING = ROOT / "recordings" / "constant_1000rpm_10um.mcap"
 needs_recording = pytest.mark.skipif(not RECORDING.exists(), reason="no shipped recording")
 
@@ -214,7 +214,7 @@ def test_plant_process_and_twin_match_the_replay_of_the_recording(tracker_factor
 def test_through_a_router_with_plant_and_twin_as_clients(tracker_factory):
     prefix = "test/router"
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
-    with _proc("-m", "bridges.zenoh", "--router", endpoint) as router:
+    with _proc("-m", "bridges.zenoh_io", "--router", endpoint) as router:
         client = bz.make_config(connect=[endpoint], mode="client")
         with bz.open_session(client) as ts:
             with _twin(ts, prefix, tracker_factory()) as (loop, _box), \
