@@ -20,7 +20,7 @@ from twin.loop import summary_dict
 
 from . import CliError
 from .common import positive_float
-from .run import StatusLine, fmt_um, run_live, setup_logging
+from .live import StatusLine, fmt_um, run_live, setup_logging
 
 DEFAULT_RECORDING = "constant_1000rpm_10um.mcap"
 

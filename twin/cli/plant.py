@@ -19,7 +19,7 @@ from twin.signals import AccelBlock, sample_time_ns
 from . import CliError
 from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
-from .run import StopFlag, add_zenoh_args, open_session, zenoh_config
+from .live import StopFlag, add_zenoh_args, open_session, zenoh_config
 
 PROFILES = ("constant", "runup", "steps")
 

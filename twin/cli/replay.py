@@ -12,7 +12,7 @@ from twin.params import load_parameters
 
 from . import CliError
 from .common import Progress, positive_float, print_json
-from .run import add_loop_args, close_sinks, file_sinks, fmt_um, make_tracker, setup_logging
+from .live import add_loop_args, close_sinks, file_sinks, fmt_um, make_tracker, setup_logging
 
 
 def add_parser(sub) -> None:
