@@ -228,8 +228,8 @@ def _make_fields(kind: type) -> tuple[_Field, ...]:
         inner = _optional_inner(hints[f.name])
         optional = inner is not None
         cat = _category(inner if optional else hints[f.name])
-        if optional and cat != "float":
-            raise TypeError(f"only optional floats are supported on the wire ({f.name})")
+        if optional and cat not in ("float", "int"):
+            raise TypeError(f"only optional numbers are supported on the wire ({f.name})")
         unit = _unit(f.name)
         if f.name in _DESCRIPTION_OVERRIDES:
             text = _DESCRIPTION_OVERRIDES[f.name]
@@ -548,13 +548,14 @@ def _build(kind: type, plan: _Plan, obj: dict[str, Any]) -> Any:
         if extra:
             raise _fail("unknown_field", extra[0], "field not in the schema")
         # only optional fields are missing
-        return kind(**{name: check(f, obj[name]) for name, check, f in plan.checks
-                       if name in obj})
+        if kind is not AccelBlock:
+            return kind(**{name: check(f, obj[name]) for name, check, f in plan.checks
+                           if name in obj})
     if kind is AccelBlock:
         values = {
             name: check(f, obj[name])
             for name, check, f in plan.checks
-            if check is not _check_matrix
+            if check is not _check_matrix and name in obj
         }
         samples = _check_matrix_fast(_SAMPLES_FIELD, obj["samples"])
         if samples.shape[1] != len(values["channels"]):

@@ -1,9 +1,9 @@
 """Input sources of the twin's loop: Zenoh subscriptions and MCAP recordings.
 
 A source turns payloads into the twin's samples (:mod:`twin.signals`) or into
-:class:`twin.loop.Rejection` records naming the codec's reason, so that nothing received is
+:class:`twin.ports.Rejection` records naming the codec's reason, so that nothing received is
 lost without being counted. The live source also reports the plant's liveliness as
-:class:`twin.loop.SourceEvent` s. Both implement :class:`twin.loop.Source`.
+:class:`twin.ports.SourceEvent` s. Both implement :class:`twin.ports.Source`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import zenoh
 from bridges import codec
 from bridges import zenoh_io as bz
 from bridges.mcap_io import RawMessage, read_raw
-from twin.loop import INPUT_TYPES, Rejection, SourceEvent
+from twin.ports import INPUT_TYPES, Rejection, SourceEvent
 
 INPUT_TOPICS = tuple(k.TOPIC for k in INPUT_TYPES)
 """Topics a twin consumes: drive/speed, drive/torque, sensors/accel, truth/state."""

@@ -9,12 +9,33 @@ single source of truth for field names, types and units.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from enum import StrEnum
 from typing import ClassVar
 
 import numpy as np
 
 ACCEL_CHANNELS = ("a_xp", "a_yp", "a_xg", "a_yg")
 """Accelerometer channels: gear-centre accelerations of pinion and gear in x and y (m/s^2)."""
+MAX_TIME_NS = 2**63 - 1
+"""Largest data time on the wire (int64 ns); block ends beyond it are saturated here."""
+
+
+class LoopState(StrEnum):
+    """States of the twin's loop, as written in ``twin/status`` (the values are the wire
+    strings)."""
+
+    WAITING = "waiting"
+    """No block processed yet in this epoch (no speed, torque or accelerometer data)."""
+    RUNNING = "running"
+    """Keeping up with the input."""
+    BEHIND = "behind"
+    """The model lags the newest input by more than the loop's threshold; load may be shed."""
+    STALE = "stale_input"
+    """The plant left or the input fell silent."""
+    STOPPED = "stopped"
+    """The last status before the twin exits."""
+
+
 
 
 @dataclass(frozen=True)
@@ -28,6 +49,9 @@ class SpeedSample:
     """Accumulated rotation angle of the driving gear at t_ns (an encoder count or a
     once-per-revolution reference carried on): the model's tooth, torque and cage phases
     depend on it. When omitted, the twin integrates speed_rpm from data time 0."""
+    seq: int | None = None
+    """Sequence number of the message on its stream (0, 1, 2, ... per topic from the
+    sender's start): a gap tells the twin how many messages were lost. May be omitted."""
 
 
 @dataclass(frozen=True)
@@ -38,6 +62,8 @@ class TorqueSample:
     t_ns: int
     input_torque_Nm: float
     load_torque_Nm: float
+    seq: int | None = None
+    """Sequence number of the message on its stream (see ``drive/speed``)."""
 
 
 @dataclass(frozen=True)
@@ -50,21 +76,41 @@ class AccelBlock:
     channels: tuple[str, ...]
     samples: np.ndarray = field(compare=False)
     """Shape (n_samples, n_channels), m/s^2."""
+    seq: int | None = None
+    """Sequence number of the message on its stream (see ``drive/speed``)."""
 
     @property
     def n_samples(self) -> int:
         return int(self.samples.shape[0])
 
-    def times_ns(self) -> np.ndarray:
-        """Sample times; exact integer ns for rates that divide 1e9."""
-        i = np.arange(self.n_samples, dtype=np.int64)
-        period_ns = 1e9 / self.rate_hz
-        return self.t0_ns + np.round(i * period_ns).astype(np.int64)
+    @property
+    def duration_ns(self) -> int:
+        """n_samples / rate_hz in ns, saturated at :data:`MAX_TIME_NS` (an absurd rate such
+        as 5e-324 Hz must not overflow)."""
+        d = self.n_samples * 1e9 / self.rate_hz
+        return int(round(d)) if d < MAX_TIME_NS else MAX_TIME_NS
 
     @property
     def t_end_ns(self) -> int:
-        """Time of the first sample after this block."""
-        return self.t0_ns + int(round(self.n_samples * 1e9 / self.rate_hz))
+        """Time of the first sample after this block (a Python int: it may exceed int64 for
+        a block the twin will reject)."""
+        return self.t0_ns + self.duration_ns
+
+    @property
+    def t_last_ns(self) -> int:
+        """Time of the block's last row (saturated as :attr:`duration_ns`)."""
+        d = (self.n_samples - 1) * (1e9 / self.rate_hz)  # as times_ns computes it
+        return self.t0_ns + (int(round(d)) if d < MAX_TIME_NS else MAX_TIME_NS)
+
+    def times_ns(self) -> np.ndarray:
+        """Sample times; exact integer ns for rates that divide 1e9.
+
+        Raises ValueError when they do not fit int64 (check :attr:`t_end_ns` first)."""
+        if self.t_end_ns > MAX_TIME_NS:
+            raise ValueError(f"block times beyond int64: t0 {self.t0_ns}, {self.rate_hz!r} Hz")
+        i = np.arange(self.n_samples, dtype=np.int64)
+        period_ns = 1e9 / self.rate_hz
+        return self.t0_ns + np.round(i * period_ns).astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -119,12 +165,22 @@ class Status:
     TOPIC: ClassVar[str] = "twin/status"
     t_ns: int
     state: str
-    """``waiting``, ``running``, ``stale_input`` or ``stopped``."""
+    """``waiting``, ``running``, ``behind``, ``stale_input`` or ``stopped``
+    (:class:`LoopState`)."""
     realtime_factor: float
     lag_s: float
     accepted: int
     rejected: int
     rejected_by_reason: dict[str, int] = field(default_factory=dict)
+    shed_by_reason: dict[str, int] = field(default_factory=dict)
+    """Accelerometer blocks received but skipped to catch up (overload), by reason."""
+    lost_by_stream: dict[str, int] = field(default_factory=dict)
+    """Messages never received (gaps in the sequence numbers), by topic."""
+    latency_ms_p50: float = 0.0
+    """Median wall time from an accelerometer block's arrival to the outputs computed from
+    it being handed to the sinks, over the recent blocks (0 before the first)."""
+    latency_ms_p99: float = 0.0
+    """99th percentile of the same latency."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +196,8 @@ class TruthState:
     half_backlash_m: float
     dte_m: float
     mesh_stiffness_N_per_m: float
+    seq: int | None = None
+    """Sequence number of the message on its stream (see ``drive/speed``)."""
 
 
 SIGNAL_TYPES = (SpeedSample, TorqueSample, AccelBlock, TwinState, Estimate, Status, TruthState)

@@ -16,11 +16,10 @@ import threading
 import time
 from pathlib import Path
 
-from twin.loop import summary_dict
-
 from . import CliError
 from .common import positive_float
 from .live import StatusLine, fmt_um, run_live, setup_logging
+from .summary import summary_dict
 
 DEFAULT_RECORDING = "constant_1000rpm_10um.mcap"
 

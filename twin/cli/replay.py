@@ -7,12 +7,13 @@ import argparse
 import json
 import warnings
 
-from twin.loop import LoopConfig, PacedSource, TwinLoop, summary_dict
+from twin.loop import LoopConfig, PacedSource, TwinLoop
 from twin.params import load_parameters
 
 from . import CliError
 from .common import Progress, positive_float, print_json
 from .live import add_loop_args, close_sinks, file_sinks, fmt_um, make_tracker, setup_logging
+from .summary import summary_dict
 
 
 def add_parser(sub) -> None:

@@ -7,11 +7,10 @@ from __future__ import annotations
 import argparse
 import json
 
-from twin.loop import summary_dict
-
 from . import CliError
 from .common import non_negative_float, positive_float, print_json
 from .live import DEFAULT_ENDPOINT, add_loop_args, add_zenoh_args, run_live, setup_logging
+from .summary import summary_dict
 
 # --------------------------------------------------------------------------- command
 

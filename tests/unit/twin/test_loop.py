@@ -5,23 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from twin.cli.summary import summary_dict
 from twin.drives import Drive
+from twin.inputs import Stream
 from twin.integrate import run_segments
-from twin.loop import (
-    RUNNING,
-    STALE,
-    WAITING,
-    IterSource,
-    LoopConfig,
-    PacedSource,
-    Rejection,
-    SourceEvent,
-    TwinLoop,
-    summary_dict,
-)
+from twin.loop import LoopConfig, TwinLoop
 from twin.model import N_AUX, N_STATE, SEG_TIN0, SEG_TIN1, SEG_W0, SEG_W1, build_model
 from twin.params import song2025
-from twin.signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, TorqueSample, TruthState
+from twin.ports import IterSource, PacedSource, Rejection, SourceEvent
+from twin.signals import (
+    ACCEL_CHANNELS,
+    AccelBlock,
+    LoopState,
+    SpeedSample,
+    TorqueSample,
+    TruthState,
+)
 from twin.simulation import segment_table, static_equilibrium
 from twin.tracking import OpenLoopTracker
 
@@ -239,7 +238,7 @@ def test_stale_on_silence_and_leave_then_a_new_plant_starts_a_new_epoch(model, y
     clock = FakeClock()
     tracker = RecordingTracker(model, y0)
     loop = TwinLoop(tracker, config=LoopConfig(stale_after_s=1.0), clock=clock)
-    assert loop.state == WAITING
+    assert loop.state == LoopState.WAITING
     cut = 3 * ROWS * PERIOD  # the drive samples covering block 2 have not come yet
 
     def t_of(x):
@@ -250,44 +249,44 @@ def test_stale_on_silence_and_leave_then_a_new_plant_starts_a_new_epoch(model, y
         loop.feed(x)
     loop.process()
     loop.tick()
-    assert loop.state == RUNNING and loop.blocks == 2  # block 2 waits for its coverage
+    assert loop.state == LoopState.RUNNING and loop.blocks == 2  # block 2 waits for its coverage
     clock.t += 1.5
     loop.tick()
-    assert loop.state == STALE and loop.blocks == 3 and loop.held_blocks == 1
+    assert loop.state == LoopState.STALE and loop.blocks == 3 and loop.held_blocks == 1
     st = loop.status()
-    assert st.state == STALE and st.t_ns == 3 * ROWS * PERIOD - PERIOD
+    assert st.state == LoopState.STALE and st.t_ns == 3 * ROWS * PERIOD - PERIOD
     # the data comes back (same clock): running again, same epoch
     for x in _drive_items(5):
         if t_of(x) >= cut:
             loop.feed(x)
     loop.process()
-    assert loop.state == RUNNING and loop.restarts == 0 and loop.blocks == 5
+    assert loop.state == LoopState.RUNNING and loop.restarts == 0 and loop.blocks == 5
     assert loop.rejected_by_reason == {}  # the 30 ms sample is at t_int + 1 period: not late
     # the plant leaves; a new one joins and starts its clock at 0 again
     loop.feed(SourceEvent("leave"))
     loop.settle(drained=False)  # what it sent may still be queued: keep going
-    assert loop.state == RUNNING and loop.plant_left
+    assert loop.state == LoopState.RUNNING and loop.plant_left
     loop.settle(drained=True)
-    assert loop.state == STALE
+    assert loop.state == LoopState.STALE
     resets = tracker.resets
     loop.feed(SourceEvent("join"))
     assert loop.restarts == 0 and not loop.plant_left
     first_new = _drive_items(3)
     loop.feed(first_new[0])  # time goes back: the new plant's epoch starts here
-    assert loop.restarts == 1 and tracker.resets == resets + 1 and loop.state == WAITING
+    assert loop.restarts == 1 and tracker.resets == resets + 1 and loop.state == LoopState.WAITING
     for x in first_new[1:]:
         loop.feed(x)
     loop.process()
-    assert loop.state == RUNNING and loop.rejected == 0
+    assert loop.state == LoopState.RUNNING and loop.rejected == 0
     assert loop.t_int_ns == 3 * ROWS * PERIOD - PERIOD
     # a plant without a token: silence, then time goes back -> a new epoch too
     clock.t += 2.0
     loop.tick()
-    assert loop.state == STALE
+    assert loop.state == LoopState.STALE
     for x in _drive_items(2):
         loop.feed(x)
     loop.process()
-    assert loop.restarts == 2 and loop.state == RUNNING and loop.rejected == 0
+    assert loop.restarts == 2 and loop.state == LoopState.RUNNING and loop.rejected == 0
 
 
 def test_status_and_summary_report_counts_pace_and_truth(model, y0):
@@ -329,9 +328,7 @@ def test_paced_source_releases_at_data_time(model):
 
 
 def test_torque_interpolation_is_cubic_held_outside_and_blind_beyond_the_cover():
-    from twin.loop import _Stream
-
-    st = _Stream(2)
+    st = Stream(2)
     ts = np.array([0, 1_000_000, 2_000_000, 3_100_000, 4_000_000, 5_000_000])  # uneven
     poly = np.poly1d([2.0, -3.0, 0.5, 7.0])  # a cubic in ms: reproduced exactly
     for t in ts:
@@ -344,7 +341,7 @@ def test_torque_interpolation_is_cubic_held_outside_and_blind_beyond_the_cover()
     assert outside[0, 0] == poly(0.0) and outside[1, 0] == poly(5.0)
     # samples after the covering one must not change what a block sees (replay = live)
     early = st.at(x[x <= 3_100_000], 0, cubic=True, upto_ns=3_100_000)
-    st2 = _Stream(2)
+    st2 = Stream(2)
     for t in ts[:4]:
         st2.add(int(t), (poly(t * 1e-6), -poly(t * 1e-6)))
     np.testing.assert_array_equal(early, st2.at(x[x <= 3_100_000], 0, cubic=True))

@@ -1,0 +1,208 @@
+"""The loop's drive inputs: speed and torque samples buffered, interpolated, made into segments.
+
+Speed and torque arrive as samples at their own rates (about 1 kHz); the model takes one
+segment per accelerometer sample period (``twin/model.py``, the ``SEG_*`` layout), with the
+speed and torques at both ends and the shaft angle at the start. :class:`DriveInputs` builds
+those segments:
+
+- speed: linear between samples (the model interpolates linearly inside a segment too), held
+  before the first and beyond the last sample;
+- torques: the Lagrange cubic through the four samples around each interval (they fluctuate
+  with the rotation, Eq. 31-32), held outside, restricted to samples up to the one covering
+  the block so that a block sees the same inputs live and in a replay;
+- angle: the trapezoid of the linear speed, anchored at the shaft angles the speed stream
+  carries (``SpeedSample.angle_rad``), else integrated from data time 0.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import deque
+
+import numpy as np
+from numba import njit
+
+from .drives import RPM_TO_RAD_S
+from .model import (
+    NSEG,
+    SEG_H,
+    SEG_PHI0,
+    SEG_TIN0,
+    SEG_TIN1,
+    SEG_TL0,
+    SEG_TL1,
+    SEG_W0,
+    SEG_W1,
+)
+from .signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, TorqueSample
+
+
+@njit(cache=True)
+def _cubic_lagrange(ts: np.ndarray, vs: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """At each x, the Lagrange cubic through the four samples around its interval (one-sided
+    in the first and last intervals), held outside [ts[0], ts[-1]]; vs is (n, width)."""
+    n, width = vs.shape
+    out = np.empty((x.size, width))
+    k = 0
+    for m in range(x.size):
+        xc = min(max(x[m], ts[0]), ts[n - 1])
+        while k < n - 2 and ts[k + 1] <= xc:
+            k += 1
+        while k > 0 and ts[k] > xc:
+            k -= 1
+        s = min(max(k - 1, 0), n - 4)
+        for w in range(width):
+            out[m, w] = 0.0
+        for i in range(4):
+            b = 1.0
+            for j in range(4):
+                if i != j:
+                    b *= (xc - ts[s + j]) / (ts[s + i] - ts[s + j])
+            for w in range(width):
+                out[m, w] += b * vs[s + i, w]
+    return out
+
+
+class Stream:
+    """Accepted samples of one scalar input (speed or torques), in time order."""
+
+    def __init__(self, width: int) -> None:
+        self.t: list[int] = []
+        self.v: list[tuple[float, ...]] = []
+        self.width = width
+
+    def add(self, t_ns: int, values: tuple[float, ...]) -> None:
+        self.t.append(t_ns)
+        self.v.append(values)
+
+    @property
+    def last_t(self) -> int | None:
+        return self.t[-1] if self.t else None
+
+    def at(self, t_ns: np.ndarray, base_ns: int, *, cubic: bool = False,
+           upto_ns: int | None = None) -> np.ndarray:
+        """Values at ``t_ns``, held outside the samples: shape (len(t_ns), width).
+
+        Linear in between, or with ``cubic`` the Lagrange cubic through the four samples
+        around each interval (one-sided at the ends). ``upto_ns`` restricts the interpolant
+        to samples at or before it, so that what a block sees does not depend on how far
+        ahead the input happens to have arrived (live and replay agree).
+        """
+        if not self.t:
+            raise RuntimeError("no samples")
+        n = len(self.t)
+        if upto_ns is not None:
+            n = max(1, bisect.bisect_right(self.t, upto_ns))
+        ts = (np.asarray(self.t[:n], dtype=np.int64) - base_ns).astype(np.float64)
+        x = (np.asarray(t_ns, dtype=np.int64) - base_ns).astype(np.float64)
+        vs = np.asarray(self.v[:n], dtype=np.float64)
+        if not cubic or n < 4:
+            return np.stack([np.interp(x, ts, vs[:, k]) for k in range(self.width)], axis=1)
+        return _cubic_lagrange(ts, vs, x)
+
+    def cover(self, t_ns: int) -> int | None:
+        """The first sample time at or after ``t_ns`` (None if none has come yet)."""
+        k = bisect.bisect_left(self.t, t_ns)
+        return self.t[k] if k < len(self.t) else None
+
+    def prune(self, t_ns: int) -> None:
+        """Forget samples before the last one at or before ``t_ns`` (still needed)."""
+        k = bisect.bisect_right(self.t, t_ns) - 1
+        if k > 0:
+            del self.t[:k]
+            del self.v[:k]
+
+    def clear(self) -> None:
+        self.t.clear()
+        self.v.clear()
+
+
+class DriveInputs:
+    """The speed and torque streams of one epoch, and the shaft angle carried across blocks."""
+
+    def __init__(self) -> None:
+        self.speed = Stream(1)
+        self.torque = Stream(2)
+        self.phi = 0.0
+        self._angles: deque[tuple[int, float]] = deque()  # (t_ns, shaft angle) anchors
+
+    def add(self, item: SpeedSample | TorqueSample) -> None:
+        if isinstance(item, SpeedSample):
+            self.speed.add(item.t_ns, (item.speed_rpm * RPM_TO_RAD_S,))
+            if item.angle_rad is not None:
+                self._angles.append((item.t_ns, item.angle_rad))
+        else:
+            self.torque.add(item.t_ns, (item.input_torque_Nm, item.load_torque_Nm))
+
+    @property
+    def ready(self) -> bool:
+        """At least one speed and one torque sample (the least a segment needs)."""
+        return bool(self.speed.t and self.torque.t)
+
+    def covered(self, t_ns: int) -> bool:
+        """Speed and torque samples at or after ``t_ns`` have arrived."""
+        s, q = self.speed.last_t, self.torque.last_t
+        return s is not None and q is not None and s >= t_ns and q >= t_ns
+
+    def _anchor_angle(self, t_ns: int, w_at_t: float, base: int) -> None:
+        """Set the nominal angle at ``t_ns`` from the latest shaft angle at or before it.
+
+        The speed is linear between speed samples, so the angle follows exactly from the
+        anchor's angle and the trapezoid of the speeds at the anchor and at ``t_ns``. Without
+        angles in the speed stream, the integral of the speed from data time 0 stands.
+        """
+        while len(self._angles) > 1 and self._angles[1][0] <= t_ns:
+            self._angles.popleft()
+        if not self._angles or self._angles[0][0] > t_ns:
+            return
+        t_k, angle_k = self._angles[0]
+        w_k = float(self.speed.at(np.array([t_k], dtype=np.int64), base)[0, 0])
+        self.phi = angle_k + 0.5 * (w_k + w_at_t) * (t_ns - t_k) * 1e-9
+
+    def segments(self, t_start_ns: int, times: np.ndarray) -> np.ndarray:
+        """The segment table (n, NSEG) from ``t_start_ns`` through the sample times ``times``
+        (segment i ends at ``times[i]``); advances the shaft angle to ``times[-1]``."""
+        starts = np.concatenate([[t_start_ns], times[:-1]])
+        ends = np.concatenate([[t_start_ns], times])
+        base = t_start_ns
+        w = self.speed.at(ends, base)[:, 0]
+        # The torques fluctuate with the rotation (Eq. 31-32): at 3500 rpm a straight line
+        # between 1 kHz samples misses them by up to 1.7 N m, which moves the pinion by
+        # about a micrometre; the cubic is within 0.01 N m.
+        tq = self.torque.at(ends, base, cubic=True, upto_ns=self.torque.cover(int(times[-1])))
+        segs = np.empty((times.size, NSEG))
+        h = (times - starts) * 1e-9
+        segs[:, SEG_H] = h
+        segs[:, SEG_W0], segs[:, SEG_W1] = w[:-1], w[1:]
+        segs[:, SEG_TIN0], segs[:, SEG_TIN1] = tq[:-1, 0], tq[1:, 0]
+        segs[:, SEG_TL0], segs[:, SEG_TL1] = tq[:-1, 1], tq[1:, 1]
+        cum = np.cumsum(0.5 * (w[:-1] + w[1:]) * h)
+        self._anchor_angle(t_start_ns, float(w[0]), base)
+        segs[:, SEG_PHI0] = self.phi + np.concatenate([[0.0], cum[:-1]])
+        self.phi += float(cum[-1])
+        return segs
+
+    def prune(self, t_ns: int) -> None:
+        """Forget what no block at or after ``t_ns`` needs."""
+        self.speed.prune(t_ns)
+        self.torque.prune(t_ns)
+
+
+def block_rows(block: AccelBlock, t_int_ns: int, fill_period_ns: int
+               ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Sample times and the four accelerometer channels of a block (NaN where a channel is
+    missing), preceded by predicted rows (all NaN: no measurement) across a gap since the
+    model's time ``t_int_ns``, spaced by the stream's period ``fill_period_ns``. Returns
+    (times, rows, number of gap rows)."""
+    times = block.times_ns()
+    period = int(round(1e9 / block.rate_hz))
+    rows = np.full((block.n_samples, 4), np.nan)
+    for j, ch in enumerate(block.channels):
+        if ch in ACCEL_CHANNELS:
+            rows[:, ACCEL_CHANNELS.index(ch)] = block.samples[:, j]
+    if int(times[0]) - t_int_ns <= fill_period_ns + fill_period_ns // 2:
+        return times, rows, 0
+    fill = np.arange(t_int_ns + fill_period_ns, int(times[0]) - period // 2, fill_period_ns,
+                     dtype=np.int64)
+    return (np.concatenate([fill, times]), np.vstack([np.full((fill.size, 4), np.nan), rows]),
+            int(fill.size))
