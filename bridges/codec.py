@@ -226,10 +226,12 @@ def _make_fields(kind: type) -> tuple[_Field, ...]:
     out = []
     for f in fields(kind):
         inner = _optional_inner(hints[f.name])
-        optional = inner is not None
-        cat = _category(inner if optional else hints[f.name])
-        if optional and cat not in ("float", "int"):
-            raise TypeError(f"only optional numbers are supported on the wire ({f.name})")
+        # "X | None" fields, and fields marked optional (added later, with a default), may
+        # be omitted on the wire
+        optional = inner is not None or bool(f.metadata.get("optional"))
+        cat = _category(inner if inner is not None else hints[f.name])
+        if inner is not None and cat not in ("float", "int"):
+            raise TypeError(f"only optional numbers may be None on the wire ({f.name})")
         unit = _unit(f.name)
         if f.name in _DESCRIPTION_OVERRIDES:
             text = _DESCRIPTION_OVERRIDES[f.name]
@@ -588,10 +590,10 @@ def _encode_block(sample: AccelBlock, plan: _Plan) -> bytes:
     obj = {
         name: _to_wire(f, getattr(sample, name))
         for name, check, f in plan.checks
-        if check is not _check_matrix
+        if check is not _check_matrix and not (f.optional and getattr(sample, name) is None)
     }
     for name, check, f in plan.checks:
-        if check is not _check_matrix:
+        if check is not _check_matrix and name in obj:
             obj[name] = check(f, obj[name])
     a = np.ascontiguousarray(sample.samples, dtype=np.float64)
     if a.ndim != 2:

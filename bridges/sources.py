@@ -21,6 +21,8 @@ from twin.ports import INPUT_TYPES, Rejection, SourceEvent
 
 INPUT_TOPICS = tuple(k.TOPIC for k in INPUT_TYPES)
 """Topics a twin consumes: drive/speed, drive/torque, sensors/accel, truth/state."""
+MAX_POLL_BYTES = 64 * 1024 * 1024
+"""Most payload bytes one poll of a :class:`ZenohSource` copies out of Zenoh."""
 
 
 def decode_input(topic: str, payload: bytes) -> object:
@@ -40,15 +42,19 @@ class ZenohSource:
     in its arrival order."""
 
     def __init__(self, session: zenoh.Session, prefix: str = codec.DEFAULT_PREFIX, *,
-                 capacity: int = bz.DEFAULT_CAPACITY, watch_plant: bool = True) -> None:
+                 capacity: int = bz.DEFAULT_CAPACITY, watch_plant: bool = True,
+                 max_poll_bytes: int = MAX_POLL_BYTES) -> None:
         self.prefix = codec.validate_prefix(prefix)
         self._subs: list[tuple[str, bz.PollingSubscriber]] = []
         self._watcher: bz.LivelinessWatcher | None = None
+        self._oversized: dict[str, int] = {}
+        self.max_poll_bytes = max_poll_bytes
         self.received = 0
         try:
             for topic in INPUT_TOPICS:
                 key = f"{self.prefix}/{topic}"
-                self._subs.append((topic, bz.PollingSubscriber(session, key, capacity)))
+                self._subs.append((topic, bz.PollingSubscriber(
+                    session, key, capacity, max_payload_bytes=codec.MAX_PAYLOAD_BYTES)))
             if watch_plant:
                 self._watcher = bz.LivelinessWatcher(session, bz.alive_key(self.prefix, "plant"))
         except Exception:
@@ -63,10 +69,18 @@ class ZenohSource:
         # loop waits for speed/torque coverage, so it needs no order across keys); sorting
         # here would make the classification of a bad message depend on poll boundaries.
         share = max(1, max_items // len(self._subs))
+        byte_share = max(1, self.max_poll_bytes // len(self._subs))
         for topic, sub in self._subs:
-            for _key, payload in sub.drain(share):
+            for _key, payload in sub.drain(share, byte_share):
                 self.received += 1
                 out.append(decode_input(topic, payload))
+            skipped = sub.oversized - self._oversized.get(topic, 0)
+            if skipped:
+                self._oversized[topic] = sub.oversized
+                self.received += skipped
+                out.extend(Rejection(topic, "oversized", "payload over "
+                                     f"{codec.MAX_PAYLOAD_BYTES} bytes, not read")
+                           for _ in range(skipped))
         return out
 
     @property

@@ -129,35 +129,57 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
 class PollingSubscriber:
     """A subscriber whose samples wait in a bounded FIFO channel until :meth:`drain`.
 
-    No sample is ever dropped here: when the channel is full, Zenoh waits (see the module
-    docstring for why). Drain at least as fast as data arrives.
+    No sample is ever dropped silently here: when the channel is full, Zenoh waits (see the
+    module docstring for why); a payload over ``max_payload_bytes`` is discarded without
+    being copied out of Zenoh and counted in :attr:`oversized`. Memory: the channel holds at
+    most ``capacity`` messages, and one :meth:`drain` copies at most ``max_bytes``; the twin
+    drains every pass of its loop (each bounded in time), so the channel stays short. Drain at
+    least as fast as data arrives: a channel that stays full keeps the publisher's queue
+    blocked, and Zenoh closes a link whose queue stays blocked longer than
+    ``transport/link/tx/queue/congestion_control/block/wait_before_close``.
     """
 
-    def __init__(self, session: zenoh.Session, key_expr: str, capacity: int = DEFAULT_CAPACITY):
+    def __init__(self, session: zenoh.Session, key_expr: str, capacity: int = DEFAULT_CAPACITY,
+                 max_payload_bytes: int | None = None):
         if capacity < 1:
             raise ValueError("capacity must be at least 1")
         self.key_expr = key_expr
         self.capacity = capacity
+        self.max_payload_bytes = max_payload_bytes
         self.deletes = 0
         """DELETE samples seen and skipped (the protocol never sends them)."""
+        self.oversized = 0
+        """Payloads over ``max_payload_bytes`` discarded without copying."""
         self._sub = session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(capacity))
         self._closed = False
 
-    def drain(self, max_messages: int | None = None) -> list[tuple[str, bytes]]:
-        """Up to ``max_messages`` waiting ``(key, payload)`` pairs, oldest first; never blocks."""
+    def drain(self, max_messages: int | None = None,
+              max_bytes: int | None = None) -> list[tuple[str, bytes]]:
+        """Up to ``max_messages`` waiting ``(key, payload)`` pairs, oldest first, stopping
+        once ``max_bytes`` have been copied; never blocks."""
         out: list[tuple[str, bytes]] = []
         if self._closed:
             return out
         try_recv = self._sub.try_recv
         put = zenoh.SampleKind.PUT
+        limit = self.max_payload_bytes
+        copied = 0
         while max_messages is None or len(out) < max_messages:
+            if max_bytes is not None and copied >= max_bytes:
+                break
             sample = try_recv()
             if sample is None:
                 break
             if sample.kind != put:
                 self.deletes += 1
                 continue
-            out.append((str(sample.key_expr), sample.payload.to_bytes()))
+            payload = sample.payload
+            if limit is not None and len(payload) > limit:
+                self.oversized += 1
+                continue
+            data = payload.to_bytes()
+            copied += len(data)
+            out.append((str(sample.key_expr), data))
         return out
 
     def close(self) -> None:

@@ -16,6 +16,8 @@ import numpy as np
 
 ACCEL_CHANNELS = ("a_xp", "a_yp", "a_xg", "a_yg")
 """Accelerometer channels: gear-centre accelerations of pinion and gear in x and y (m/s^2)."""
+_WIRE_OPTIONAL = {"optional": True}
+"""Field metadata: the field was added later and may be omitted on the wire (its default)."""
 MAX_TIME_NS = 2**63 - 1
 """Largest data time on the wire (int64 ns); block ends beyond it are saturated here."""
 
@@ -172,14 +174,14 @@ class Status:
     accepted: int
     rejected: int
     rejected_by_reason: dict[str, int] = field(default_factory=dict)
-    shed_by_reason: dict[str, int] = field(default_factory=dict)
+    shed_by_reason: dict[str, int] = field(default_factory=dict, metadata=_WIRE_OPTIONAL)
     """Accelerometer blocks received but skipped to catch up (overload), by reason."""
-    lost_by_stream: dict[str, int] = field(default_factory=dict)
+    lost_by_stream: dict[str, int] = field(default_factory=dict, metadata=_WIRE_OPTIONAL)
     """Messages never received (gaps in the sequence numbers), by topic."""
-    latency_ms_p50: float = 0.0
+    latency_ms_p50: float = field(default=0.0, metadata=_WIRE_OPTIONAL)
     """Median wall time from an accelerometer block's arrival to the outputs computed from
     it being handed to the sinks, over the recent blocks (0 before the first)."""
-    latency_ms_p99: float = 0.0
+    latency_ms_p99: float = field(default=0.0, metadata=_WIRE_OPTIONAL)
     """99th percentile of the same latency."""
 
 

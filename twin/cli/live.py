@@ -198,8 +198,10 @@ def status_text(st: Status, loop: TwinLoop) -> str:
                 f"{fmt_um(est.bearing_clearance_std_m)} um  {est.health}")
     elif loop.last_state is not None:
         tail = f"  centre distance {loop.last_state.center_distance_m * 1e3:.4f} mm"
+    extra = "".join(f" / {sum(d.values())} {what}" for what, d in
+                    (("shed", st.shed_by_reason), ("lost", st.lost_by_stream)) if d)
     return (f"{st.state:<11} t {st.t_ns * 1e-9:7.2f} s  x{st.realtime_factor:5.1f} real time  "
-            f"lag {st.lag_s:5.2f} s  {st.accepted} ok / {st.rejected} rejected{tail}")
+            f"lag {st.lag_s:5.2f} s  {st.accepted} ok / {st.rejected} rejected{extra}{tail}")
 
 
 class StatusLine:
@@ -256,7 +258,9 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         zsink = ZenohSink(session, args.prefix, state_rate_hz=args.state_rate_hz)
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)
-        cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s)
+        # live: drain always and shed when behind (twin.overload), never block the transport
+        cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s,
+                         shed_load=True)
         loop = TwinLoop(tracker, sinks, cfg)
         line = status_line or StatusLine(label, args.status_line)
         t_end = None if args.duration_s is None else time.monotonic() + args.duration_s

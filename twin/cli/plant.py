@@ -4,12 +4,16 @@ Either the simulated plant on a profile (as ``twin record``: constant, run-up, l
 recorded drive (``--drive FILE.mcap``, its input topics sent as recorded, payloads untouched).
 Paced at data time x ``--speedup`` of wall time; data time starts at 0 for every run (the
 twin starts a new epoch when a new plant's liveliness token appears). Publishers use
-congestion control BLOCK: a slow twin slows the plant instead of losing data.
+congestion control BLOCK: a slow twin slows the plant instead of losing data. Simulated
+messages carry a per-stream ``seq`` (0, 1, 2, ...), so that the twin counts any it never
+received; a recorded drive is sent byte for byte as recorded, with the recording's own ``seq``
+numbers if it has them.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections.abc import Iterator
@@ -106,6 +110,7 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
     pubs: dict[str, bz.Publisher] = {}
     token = None
     sent = 0
+    seqs: dict[str, int] = {}  # messages sent per stream, the next seq
     try:
         for topic in ("drive/speed", "drive/torque", "sensors/accel", "truth/state"):
             pubs[topic] = bz.Publisher(session, f"{args.prefix}/{topic}", block=True)
@@ -132,6 +137,10 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
                 payload = None
             if topic == "truth/state" and args.no_truth:
                 continue
+            if payload is None:
+                # numbered per stream, so that the twin counts what it never received
+                item = dataclasses.replace(item, seq=seqs.get(topic, 0))
+            seqs[topic] = seqs.get(topic, 0) + 1
             if t_data0 is None:
                 t_data0 = t_ns
             delay = t_wall0 + (t_ns - t_data0) * 1e-9 / args.speedup - time.monotonic()
@@ -139,8 +148,9 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
                 time.sleep(delay)
             pubs[topic].put(payload if payload is not None else codec.encode(item))
             sent += 1
-        print(f"twin plant: sent {sent} messages in {time.monotonic() - t_wall0:.1f} s",
-              file=out, flush=True)
+        per_stream = ", ".join(f"{n} {topic}" for topic, n in seqs.items())
+        print(f"twin plant: sent {sent} messages in {time.monotonic() - t_wall0:.1f} s "
+              f"({per_stream})", file=out, flush=True)
         # Let the last messages leave before the token (and the session) go.
         time.sleep(0.2)
     finally:

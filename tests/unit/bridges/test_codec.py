@@ -62,8 +62,10 @@ def _random_sample(kind: type, rng: np.random.Generator):
             values[name] = 'ok\u00e9"\\'  # non-ASCII and JSON escapes survive
         elif name in ("accepted", "rejected"):
             values[name] = int(rng.integers(0, 2**62))
-        elif name == "rejected_by_reason":
+        elif name in ("rejected_by_reason", "shed_by_reason", "lost_by_stream"):
             values[name] = {"late": 3, "not_json": 2**63 - 1}
+        elif name == "seq":
+            values[name] = int(rng.integers(0, 2**63 - 1, dtype=np.int64))
         else:
             # Magnitudes from 1e-300 to 1e300, both signs: every float must survive bit-exact.
             values[name] = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-300, 300))
@@ -307,7 +309,7 @@ def test_schema_is_flat_and_complete(kind):
     names = [f.name for f in fields(kind)]
     assert schema["title"] == codec.schema_name(kind) == f"gear_twin.{kind.__name__}"
     assert schema["description"] and schema["additionalProperties"] is False
-    optional = [f.name for f in fields(kind) if f.default is None]
+    optional = [f.name for f in fields(kind) if f.default is None or f.metadata.get("optional")]
     assert list(schema["properties"]) == names
     assert schema["required"] == [n for n in names if n not in optional]
     for name, prop in schema["properties"].items():
