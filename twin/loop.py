@@ -413,6 +413,10 @@ class TwinLoop(CountersView):
         got = 0
         for _ in range(self.cfg.max_polls if self.cfg.shed_load else 1):
             if not self._wants_input():
+                # Silence is measured only while the loop listens: what waits in the source
+                # while it does not must neither hold blocks nor make the input stale.
+                self._last_input_wall = now
+                self._seen_wall = dict.fromkeys(self._seen_wall, now)
                 break
             items = source.poll(self.cfg.poll_batch)
             for item in items:

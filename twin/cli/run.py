@@ -51,13 +51,16 @@ def run(args: argparse.Namespace) -> int:
               f"{args.estimator}", flush=True)
 
     summary, _loop = run_live(args, ready=ready)
-    d = summary_dict(summary)
+    d = summary_dict(summary, live=True)
     if args.json:
         print_json(d)
     else:
         print(f"twin run: stopped after {summary.wall_s:.1f} s: {summary.duration_s:.2f} s of "
               f"data, {summary.accepted} messages accepted, {summary.rejected} rejected "
-              f"{json.dumps(summary.rejected_by_reason)}", flush=True)
+              f"{json.dumps(summary.rejected_by_reason)}, {summary.shed} blocks shed "
+              f"{json.dumps(summary.shed_by_reason)}, {summary.lost} lost "
+              f"{json.dumps(summary.lost_by_stream)}; latency p50 "
+              f"{summary.latency_ms_p50:.0f} ms, p99 {summary.latency_ms_p99:.0f} ms", flush=True)
         for label, path in (("MCAP", args.mcap), ("Rerun", args.rrd)):
             if path:
                 print(f"twin run: wrote {label} {path}")

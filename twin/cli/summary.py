@@ -5,8 +5,9 @@ from __future__ import annotations
 from twin.loop_report import LoopSummary
 
 
-def summary_dict(s: LoopSummary) -> dict:
-    """The JSON-ready summary of a run (keys as documented for ``twin replay --json``)."""
+def summary_dict(s: LoopSummary, *, live: bool = False) -> dict:
+    """The JSON-ready summary of a run (keys as documented for ``twin replay --json``);
+    ``live`` adds the latency percentiles (a replay's depend only on the machine)."""
     est_src = s.last_estimate if s.last_estimate is not None else s.last_state
     estimate = None
     if est_src is not None:
@@ -26,8 +27,6 @@ def summary_dict(s: LoopSummary) -> dict:
         "wall_s": s.wall_s,
         "processing_s": c.processing_s,
         "realtime_factor": s.realtime_factor,
-        "latency_ms_p50": s.latency_ms_p50,
-        "latency_ms_p99": s.latency_ms_p99,
         "messages": {"accepted": c.accepted, "rejected": c.rejected,
                      "rejected_by_reason": dict(c.rejected_by_reason)},
         "shed": {"blocks": c.shed, "by_reason": dict(c.shed_by_reason)},
@@ -41,6 +40,9 @@ def summary_dict(s: LoopSummary) -> dict:
         "sink_errors": c.sink_errors,
         "estimate": estimate,
     }
+    if live:
+        out["latency_ms_p50"] = s.latency_ms_p50
+        out["latency_ms_p99"] = s.latency_ms_p99
     if s.truth is not None and estimate is not None:
         tr = s.truth
         out["truth"] = {
