@@ -7,6 +7,9 @@ and prints, measured in this run:
 
   end-to-end real-time factor: data time / wall time of the whole run (decode + loop + sinks);
   tracker real-time factor:    data time / wall time spent in segment building + tracker;
+  latency p50 and p99:         wall time from an accelerometer block's arrival to the hand-over
+                               of its outputs to the sinks, in a second run paced at real time
+                               (as live: the loop drains its source and sheds if it must);
 
 after one short warm-up run (numba compiles on first call). The drive is
 recordings/constant_3500rpm_20um.mcap when present, else the simulated plant (generated
@@ -26,7 +29,7 @@ from pathlib import Path
 
 from bridges.sinks import McapSink, RerunSink
 from bridges.sources import McapSource, decode_input
-from twin.loop import IterSource, TwinLoop
+from twin.loop import IterSource, LoopConfig, PacedSource, TwinLoop
 from twin.model import build_model
 from twin.params import song2025
 from twin.simulation import static_equilibrium
@@ -69,14 +72,17 @@ def make_tracker(kind: str):
     return OpenLoopTracker(model, y0)
 
 
-def run_once(kind: str, msgs: list, out_dir: str, tag: str):
+def run_once(kind: str, msgs: list, out_dir: str, tag: str, speedup: float | None = None):
+    """One run; ``speedup``: paced at data time x speedup (as live), else as fast as it goes."""
     tracker = make_tracker(kind)
     sinks = [McapSink(os.path.join(out_dir, f"{tag}.mcap")),
              RerunSink(rrd_path=os.path.join(out_dir, f"{tag}.rrd"))]
-    loop = TwinLoop(tracker, sinks)
+    loop = TwinLoop(tracker, sinks, LoopConfig(shed_load=speedup is not None))
     t0 = time.perf_counter()
     # decoding is part of the measured work, as it is live
     source = IterSource(decode_input(t, p) for t, p in msgs)
+    if speedup is not None:
+        source = PacedSource(source, speedup)
     summary = loop.run(source)
     for s in sinks:
         s.close()
@@ -88,6 +94,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=2.0, help="data seconds (default 2)")
     ap.add_argument("--trackers", default="open_loop,ukf")
+    ap.add_argument("--latency-speedup", type=float, default=1.0,
+                    help="pace of the latency run, data s per wall s (default 1: real time)")
     args = ap.parse_args()
     msgs, what = drive_messages(args.seconds)
     print(f"drive: {what}; {len(msgs)} messages; 10 kHz accelerometers in 10 ms blocks")
@@ -109,10 +117,14 @@ def main() -> None:
             s, wall = run_once(kind, msgs, d, kind)
             size = sum(os.path.getsize(os.path.join(d, f)) for f in os.listdir(d)
                        if f.startswith(kind))
+            paced, _ = run_once(kind, msgs, d, f"{kind}_paced", speedup=args.latency_speedup)
         print(f"{kind:>9}: {s.duration_s:.2f} s of data in {wall:.2f} s wall: end-to-end "
               f"x{s.duration_s / wall:.2f} real time; tracker x{s.realtime_factor:.2f} "
               f"({s.processing_s:.2f} s); {s.blocks} blocks, {s.rejected} rejected, "
               f"{s.held_blocks} held; logs {size / 1e6:.1f} MB")
+        print(f"{'':>9}  latency, block arrival to its outputs at the sinks, paced at "
+              f"x{args.latency_speedup:g}: p50 {paced.latency_ms_p50:.1f} ms, p99 "
+              f"{paced.latency_ms_p99:.1f} ms ({paced.blocks} blocks, {paced.shed} shed)")
 
 
 if __name__ == "__main__":

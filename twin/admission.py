@@ -10,8 +10,10 @@ each per input stream (topic), before a sample is buffered:
   message beyond it is held aside as a *suspect*; the next message on the stream decides.
   Near the suspect (and after it): the stream really jumped, and both go on. Near the old
   time: the suspect was a single outlier, rejected as ``time_jump``, and the stream goes on
-  as if it had not come. So one far-future ``t_ns`` can neither freeze a stream nor make
-  every later message ``out_of_order``, and a real jump costs no message.
+  as if it had not come. A suspect that no later message on its stream decides (the end of
+  the data, a leave) is judged by the other streams' time. So one far-future ``t_ns`` can
+  neither freeze a stream nor make every later message ``out_of_order``, and a real jump
+  costs no message.
 - :class:`SeqCounter`: messages carry an optional per-stream ``seq``; a gap is counted as
   lost, by stream, less the messages of that stream the source rejected undecoded (those
   were received, and counted as rejected).
@@ -101,11 +103,17 @@ class TimeWindow:
             return None, False
         return s.item, s.t_ns < t_ns <= s.t_ns + self.window_ns
 
-    def drop_suspects(self) -> list[object]:
-        """Every suspect still held (nothing more will decide them)."""
-        out = [s.item for s in self.suspects.values()]
+    def settle_suspects(self) -> tuple[list[object], list[object]]:
+        """Decide every suspect still held, when nothing more will come on its stream:
+        (confirmed, outliers). A suspect near the newest time of the other streams is
+        confirmed by them; any other is an outlier."""
+        confirmed, outliers = [], []
+        for key, s in self.suspects.items():
+            others = [t for k, t in self.last.items() if k != key]
+            near = bool(others) and abs(s.t_ns - max(others)) <= self.window_ns
+            (confirmed if near else outliers).append(s.item)
         self.suspects.clear()
-        return out
+        return confirmed, outliers
 
     def clear(self) -> None:
         self.last.clear()

@@ -188,6 +188,10 @@ class DriveInputs:
         self.torque.prune(t_ns)
 
 
+MAX_GAP_ROWS = 10_000
+"""Most predicted rows across one gap between blocks."""
+
+
 def block_rows(block: AccelBlock, t_int_ns: int, fill_period_ns: int
                ) -> tuple[np.ndarray, np.ndarray, int]:
     """Sample times and the four accelerometer channels of a block (NaN where a channel is
@@ -200,8 +204,12 @@ def block_rows(block: AccelBlock, t_int_ns: int, fill_period_ns: int
     for j, ch in enumerate(block.channels):
         if ch in ACCEL_CHANNELS:
             rows[:, ACCEL_CHANNELS.index(ch)] = block.samples[:, j]
-    if int(times[0]) - t_int_ns <= fill_period_ns + fill_period_ns // 2:
+    gap_ns = int(times[0]) - t_int_ns
+    if gap_ns <= fill_period_ns + fill_period_ns // 2:
         return times, rows, 0
+    # at most MAX_GAP_ROWS rows, however fine the period: bounded work (the integrator's
+    # own steps, not the rows, set the accuracy across a gap without measurements)
+    fill_period_ns = max(fill_period_ns, -(-gap_ns // MAX_GAP_ROWS))
     fill = np.arange(t_int_ns + fill_period_ns, int(times[0]) - period // 2, fill_period_ns,
                      dtype=np.int64)
     return (np.concatenate([fill, times]), np.vstack([np.full((fill.size, 4), np.nan), rows]),

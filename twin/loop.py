@@ -243,9 +243,13 @@ class TwinLoop(CountersView):
         """
         now = self.clock() if now is None else now
         ep = self.epoch
-        if final:
-            for item in ep.times.drop_suspects():
+        if final and ep.times.suspects:
+            confirmed, outliers = ep.times.settle_suspects()
+            for item in outliers:
                 self.reject(item.TOPIC, "time_jump", "nothing came to confirm it")
+            for item in confirmed:
+                self._take_jump(item, now)
+            ep = self.epoch  # a confirmed jump back starts a new epoch
         t_stop = time.perf_counter() + self.cfg.max_busy_s
         done = 0
         while ep.pending:
@@ -409,8 +413,9 @@ class TwinLoop(CountersView):
                     and ep.pending_bytes < cfg.max_pending_bytes)
                 or not ep.head_covered())
 
-    def _poll(self, source: Source, now: float) -> int:
-        got = 0
+    def _poll(self, source: Source, now: float) -> int | None:
+        """Feed what the source has; the number of items, or None if it was not polled."""
+        got = None
         for _ in range(self.cfg.max_polls if self.cfg.shed_load else 1):
             if not self._wants_input():
                 # Silence is measured only while the loop listens: what waits in the source
@@ -421,7 +426,7 @@ class TwinLoop(CountersView):
             items = source.poll(self.cfg.poll_batch)
             for item in items:
                 self.feed(item, now)
-            got += len(items)
+            got = (got or 0) + len(items)
             if len(items) < self.cfg.poll_batch:
                 break
         return got
@@ -437,12 +442,13 @@ class TwinLoop(CountersView):
                 got = self._poll(source, now)
                 exhausted = source.exhausted
                 self.shed()
-                did = self.process(now, final=exhausted and got == 0)
+                did = self.process(now, final=exhausted and not got)
+                # a plant's leave takes effect once the source was polled empty
                 self.settle(now, drained=got == 0)
                 st = self.tick(now)
                 if on_status is not None and st is not None:
                     on_status(st)
-                if exhausted and got == 0 and not self.epoch.pending and stop_when_exhausted:
+                if exhausted and not got and not self.epoch.pending and stop_when_exhausted:
                     break
                 if should_stop is not None and should_stop():
                     break
