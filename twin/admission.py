@@ -3,9 +3,9 @@
 A message can pass the wire schema and still be absurd for the loop. Three guards decide,
 each per input stream (topic), before a sample is buffered:
 
-- :func:`block_fault`: an accelerometer block's rate and duration must bound the integration
-  work it causes (``bad_rate``, ``block_too_long``), and its times must fit int64
-  (``time_out_of_range``);
+- :func:`entry_fault`: an accelerometer block's rate and duration must bound the integration
+  work it causes (``bad_rate``, ``block_too_long``), times must fit int64
+  (``time_out_of_range``), and a shaft angle must be one a double resolves (``bad_angle``);
 - :class:`TimeWindow`: data time may move on a stream by at most a window per message. A
   message beyond it is held aside as a *suspect*; the next message on the stream decides.
   Near the suspect (and after it): the stream really jumped, and both go on. Near the old
@@ -26,11 +26,15 @@ from dataclasses import dataclass, field
 from .signals import AccelBlock
 
 LOOP_REASONS = ("duplicate", "out_of_order", "late", "unknown_channels", "no_inputs",
-                "time_jump", "time_out_of_range", "bad_rate", "block_too_long")
+                "time_jump", "time_out_of_range", "bad_rate", "block_too_long", "bad_angle")
 """Rejections decided by the loop (the codec's reasons come from the source)."""
 
 MAX_DATA_NS = 2**62
 """Latest accepted data time (146 years): block ends and gap arithmetic stay inside int64."""
+MAX_ANGLE_RAD = 1e12
+"""Largest accepted shaft angle (15 years at 20000 rpm). Beyond it a double no longer
+resolves a tooth's phase, and the compiled stepper, whose steps no longer advance the
+angle, never finishes a segment (1e300 rad, valid on the wire, hung it)."""
 
 
 def block_fault(block: AccelBlock, min_rate_hz: float, max_rate_hz: float,
@@ -59,6 +63,9 @@ def entry_fault(item: object, t_ns: int, cfg) -> tuple[str, str] | None:
         fault = block_fault(item, cfg.min_rate_hz, cfg.max_rate_hz, cfg.max_block_s)
         if fault is not None:
             return fault
+    angle = getattr(item, "angle_rad", None)
+    if angle is not None and not abs(angle) <= MAX_ANGLE_RAD:
+        return "bad_angle", f"angle_rad {angle!r} beyond +/-{MAX_ANGLE_RAD:g}"
     if not 0 <= t_ns <= MAX_DATA_NS:
         return "time_out_of_range", f"t = {t_ns} ns"
     return None

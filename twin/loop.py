@@ -358,20 +358,9 @@ class TwinLoop(CountersView):
         elif self.state not in _ACTIVE:
             self._last_rtf = 0.0
         self._window = [0, 0.0]
-        p50, p99 = self.outbox.latency.percentiles_ms()
-        return Status(
-            t_ns=max(0, self.t_int_ns or 0),
-            state=LoopState(state or self.state).value,
-            realtime_factor=float(self._last_rtf),
-            lag_s=float(self.lag_s()),
-            accepted=c.accepted,
-            rejected=c.rejected,
-            rejected_by_reason=dict(c.rejected_by_reason),
-            shed_by_reason=dict(c.shed_by_reason),
-            lost_by_stream=dict(c.lost_by_stream),
-            latency_ms_p50=p50,
-            latency_ms_p99=p99,
-        )
+        return c.status(self.outbox.latency, t_ns=max(0, self.t_int_ns or 0),
+                        state=LoopState(state or self.state).value,
+                        realtime_factor=self._last_rtf, lag_s=self.lag_s())
 
     def tick(self, now: float | None = None) -> Status | None:
         """Staleness, pace, status and sink batches on the wall clock; returns the status

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .signals import Estimate, TruthState, TwinState
+from .signals import Estimate, Status, TruthState, TwinState
 
 
 def _bump(counts: dict[str, int], key: str, n: int = 1) -> None:
@@ -68,6 +68,17 @@ class LoopCounters:
     def lose(self, topic: str, n: int) -> None:
         if n:
             _bump(self.lost_by_stream, topic, n)
+
+    def status(self, latency: LatencyWindow, *, t_ns: int, state: str, realtime_factor: float,
+               lag_s: float) -> Status:
+        """A ``twin/status`` sample of these counts."""
+        p50, p99 = latency.percentiles_ms()
+        return Status(t_ns=t_ns, state=state, realtime_factor=float(realtime_factor),
+                      lag_s=float(lag_s), accepted=self.accepted, rejected=self.rejected,
+                      rejected_by_reason=dict(self.rejected_by_reason),
+                      shed_by_reason=dict(self.shed_by_reason),
+                      lost_by_stream=dict(self.lost_by_stream),
+                      latency_ms_p50=p50, latency_ms_p99=p99)
 
     def copy(self) -> LoopCounters:
         out = LoopCounters(**{f.name: getattr(self, f.name) for f in fields(self)})

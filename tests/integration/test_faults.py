@@ -143,6 +143,17 @@ def test_a_1000_s_block_is_rejected_and_the_work_of_any_block_is_bounded(make_tr
     assert s.samples == 6 * ROWS + s.gap_samples + 1
 
 
+def test_a_shaft_angle_of_1e300_rad_is_rejected_not_integrated(make_tracker):
+    """Finite on the wire, but the stepper never finished a segment at that angle."""
+    good = drive(4)
+    bad = wire("drive/speed", {"t_ns": 15_000_000, "speed_rpm": 1000.0, "angle_rad": 1e300})
+    assert isinstance(bad, SpeedSample)
+    ok = wire("drive/speed", {"t_ns": 40_500_000, "speed_rpm": 1000.0, "angle_rad": 1e9})
+    s, _ = run(make_tracker, inserted(good, 1, bad) + [ok])
+    assert s.rejected_by_reason == {"bad_angle": 1} and s.blocks == 4
+    assert s.accepted == len(good) + 1
+
+
 def test_data_time_near_int64_max_is_rejected_and_a_single_outlier_is_survived(make_tracker):
     good = drive(10)
     wrap = accel(MAX_TIME_NS - 1_000, 10_000.0, rows=100)  # its end would wrap int64
