@@ -18,41 +18,51 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import ParameterError, SystemParams
+from .limits import MAX_SPEED_RPM, MAX_TORQUE_ABS_NM
+from .params import Loads, ParameterError, SystemParams, check_operating_point
 
 RPM_TO_RAD_S = math.pi / 30.0
-MAX_SPEED_RPM = 20000.0
+__all__ = ["MAX_SPEED_RPM", "RPM_TO_RAD_S", "Drive"]
+_NOMINAL = Loads()  # the defaults of an operating point are declared once, in Loads
 
 
 @dataclass(frozen=True)
 class Drive:
-    """Constant speed, or a linear run-up/run-down between two speeds, with optional load steps.
+    """The operating conditions of a run: speed, torques and load steps over data time.
 
-    Times are data time in seconds from the start of the drive.
+    Constant speed, or a linear run-up/run-down between two speeds, with the paper's
+    fluctuating torques (Eq. 31-32) and optional load steps. Times are data time in seconds
+    from the start of the drive. The defaults are the song2025 operating point.
+
+    Examples
+    --------
+    >>> Drive(speed_rpm=3000.0).speed_rad_s([0.0, 1.0]).round(2).tolist()
+    [314.16, 314.16]
     """
 
-    speed_rpm: float = 1000.0
+    speed_rpm: float = _NOMINAL.speed_rpm
     """Speed at the start (and throughout, unless ``to_speed_rpm`` is set)."""
     to_speed_rpm: float | None = None
     """End speed of a linear ramp from ``ramp_start_s`` to ``ramp_end_s``."""
     ramp_start_s: float = 0.0
     ramp_end_s: float = 0.0
-    input_torque_mean_Nm: float = 300.0
-    input_torque_amplitude_Nm: float = 100.0
-    load_torque_mean_Nm: float = 300.0
-    load_torque_amplitude_Nm: float = 100.0
+    input_torque_mean_Nm: float = _NOMINAL.input_torque_mean_Nm
+    input_torque_amplitude_Nm: float = _NOMINAL.input_torque_amplitude_Nm
+    load_torque_mean_Nm: float = _NOMINAL.load_torque_mean_Nm
+    load_torque_amplitude_Nm: float = _NOMINAL.load_torque_amplitude_Nm
     gear_ratio: float = 1.0
     """z_g / z_p."""
     load_steps: tuple[tuple[float, float], ...] = field(default_factory=tuple)
     """(time_s, added load torque N m) pairs; each step holds from its time on."""
 
     def __post_init__(self) -> None:
-        for name in ("speed_rpm",) + (("to_speed_rpm",) if self.to_speed_rpm is not None else ()):
-            v = getattr(self, name)
+        check_operating_point(self)
+        if self.to_speed_rpm is not None:
+            v = self.to_speed_rpm
             ok = isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= MAX_SPEED_RPM
             if not ok:
                 raise ParameterError(
-                    f"{name} = {v!r} is out of range: allowed (0, {MAX_SPEED_RPM}]"
+                    f"to_speed_rpm = {v!r} is out of range: allowed (0, {MAX_SPEED_RPM}]"
                 )
         if self.to_speed_rpm is not None and not (0.0 <= self.ramp_start_s < self.ramp_end_s):
             raise ParameterError(
@@ -60,23 +70,37 @@ class Drive:
                 f"{self.ramp_start_s!r}, {self.ramp_end_s!r}"
             )
         for t, dT in self.load_steps:
-            if not (math.isfinite(t) and t >= 0.0 and math.isfinite(dT) and abs(dT) < 1e5):
+            if not (math.isfinite(t) and t >= 0.0 and math.isfinite(dT)
+                    and abs(dT) < MAX_TORQUE_ABS_NM):
                 raise ParameterError(f"load step ({t!r}, {dT!r}) is out of range")
 
     @classmethod
     def from_params(cls, params: SystemParams, speed_rpm: float | None = None,
                     fluctuating: bool = True, **changes: object) -> Drive:
-        """The paper's drive (Section 5.2): mean torques with Eq. 31-32's fluctuations."""
+        """The parameter set's nominal drive: its mean torques with Eq. 31-32's fluctuations.
+
+        Parameters
+        ----------
+        params : SystemParams
+            Gives the operating point (``params.loads``) and the gear ratio.
+        speed_rpm : float, optional
+            Speed instead of the set's.
+        fluctuating : bool
+            False drops the torque fluctuations (constant torques).
+        **changes
+            Any other field of the drive (a run-up, load steps, other torques).
+        """
         lo = params.loads
-        return cls(
-            speed_rpm=lo.speed_rpm if speed_rpm is None else speed_rpm,
-            input_torque_mean_Nm=lo.input_torque_mean_Nm,
-            input_torque_amplitude_Nm=lo.input_torque_amplitude_Nm if fluctuating else 0.0,
-            load_torque_mean_Nm=lo.load_torque_mean_Nm,
-            load_torque_amplitude_Nm=lo.load_torque_amplitude_Nm if fluctuating else 0.0,
-            gear_ratio=params.gears.gear_ratio,
-            **changes,  # type: ignore[arg-type]
-        )
+        fields = {
+            "speed_rpm": lo.speed_rpm if speed_rpm is None else speed_rpm,
+            "input_torque_mean_Nm": lo.input_torque_mean_Nm,
+            "input_torque_amplitude_Nm": lo.input_torque_amplitude_Nm if fluctuating else 0.0,
+            "load_torque_mean_Nm": lo.load_torque_mean_Nm,
+            "load_torque_amplitude_Nm": lo.load_torque_amplitude_Nm if fluctuating else 0.0,
+            "gear_ratio": params.gears.gear_ratio,
+        }
+        fields.update(changes)
+        return cls(**fields)  # type: ignore[arg-type]
 
     def speed_rad_s(self, t_s: np.ndarray) -> np.ndarray:
         t = np.asarray(t_s, dtype=np.float64)

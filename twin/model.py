@@ -54,87 +54,118 @@ import numpy as np
 from numba import njit
 
 from . import meshing
-from .bearing import ball_bearing_force_cs, static_deflection_m
-from .meshing import (
-    involute,
-    pair_stiffness,
-    roll_end,
+from .bearing import static_deflection_m
+from .layout import (  # noqa: F401  (re-exported: the packed layouts' indices)
+    A_ALPHA,
+    A_B,
+    A_BETA,
+    A_DTE,
+    A_EPS,
+    A_F,
+    A_FLANK,
+    A_JLO,
+    A_K,
+    A_L,
+    A_NPAIRS,
+    A_PB,
+    A_PBR,
+    A_PD,
+    A_PDR,
+    A_RIN,
+    A_ROUT,
+    A_VIN,
+    A_VOUT,
+    ACC_NAMES,
+    ACOEF,
+    ALPHA0,
+    AUX_NAMES,
+    B0,
+    BCOEF,
+    BCOS,
+    BSIN,
+    CAGE,
+    CLASSIC,
+    CM,
+    CXG,
+    CXP,
+    CYG,
+    CYP,
+    DEFLECTION_FORM_CODES,
+    DFORM,
+    DYNAMIC,
+    EA,
+    GTIP,
+    GX,
+    GY,
+    HERTZC,
+    IDUG,
+    IDUP,
+    IMG,
+    IMP,
+    INV0,
+    IRBG,
+    IRBP,
+    JG,
+    JP,
+    KB,
+    KIND,
+    KXG,
+    KXPL,
+    KYG,
+    KYPL,
+    L0,
+    MG,
+    MODEL_KINDS,
+    MP,
+    N_AUX,
+    N_STATE,
+    NB,
+    NPARAM,
+    NSEG,
+    RAG,
+    RAP,
+    RBG,
+    RBP,
+    RHOG,
+    RHOP,
+    SEG_H,
+    SEG_PHI0,
+    SEG_TIN0,
+    SEG_TIN1,
+    SEG_TL0,
+    SEG_TL1,
+    SEG_W0,
+    SEG_W1,
+    STATE_NAMES,
+    UEND,
+    UGMAX,
+    UGMIN,
+    UPMAX,
+    UPMIN,
+    ZG,
+    ZP,
+    make_segments,
 )
-from .params import MESH_DEFLECTION_FORMS, SystemParams
+from .meshing import involute, roll_end
+from .params import ModelKind, Solver, SystemParams
+from .rhs_kernels import (  # noqa: F401  (contact_set, segment_inputs, small_atan2: re-exported)
+    AUTO_FLANK,
+    contact_set,
+    eccentric_forces,
+    eccentric_kinematics,
+    frame_forces,
+    gravity_torques,
+    mesh_force,
+    mesh_geometry_classic,
+    mesh_geometry_dynamic,
+    mesh_stiffness,
+    pinion_support_force,
+    segment_inputs,
+    small_atan2,
+    solve_accelerations,
+    static_transmission_error,
+)
 from .stiffness import hertz_stiffness_N_per_m, tooth_compliance_curve
-
-# --- packed constants (indices into P) -------------------------------------------------------
-KIND, L0, RBP, RBG, RAP, RAG, ZP, ZG, ALPHA0, B0, EA = range(11)
-MP, MG, JP, JG, RHOP, RHOG, ACOEF, BCOEF, CM, HERTZC = range(11, 21)
-UPMIN, UPMAX, UGMIN, UGMAX, NB, KB, CAGE, CXP, CYP, KXPL, KYPL = range(21, 32)
-(KXG, KYG, CXG, CYG, GX, GY, INV0, DFORM, BCOS, BSIN, GTIP, UEND, IDUP, IDUG, IMP, IMG, IRBP,
- IRBG, NPARAM) = range(32, 51)
-
-DYNAMIC, CLASSIC = 0, 1
-MODEL_KINDS = {"dynamic": DYNAMIC, "classic": CLASSIC}
-
-# --- segment layout --------------------------------------------------------------------------
-SEG_H, SEG_PHI0, SEG_W0, SEG_W1, SEG_TIN0, SEG_TIN1, SEG_TL0, SEG_TL1 = range(8)
-NSEG = 8
-
-N_STATE = 10
-
-# --- auxiliary outputs of the right-hand side ------------------------------------------------
-AUX_NAMES = (
-    "center_distance_m", "deflection_angle_rad", "pressure_angle_rad", "contact_ratio",
-    "half_backlash_m", "dte_m", "mesh_stiffness_N_per_m", "mesh_force_N", "pairs_in_contact",
-    "first_pair", "phase_in", "phase_out", "phase_in_rate", "phase_out_rate",
-    "flank", "drive_penetration_m", "drive_penetration_rate", "back_penetration_m",
-    "back_penetration_rate",
-)
-"""Derived outputs of ``rhs``. The contact phases: pair j is in contact when
-phase_out <= j (2 pi / z_p) <= phase_in, with phase_in = U - u_start and phase_out = U - u_end,
-U = phi + a s + alpha - beta + inv(alpha_0) the pinion roll angle of pair 0 (rad); a pair
-enters or leaves when a phase crosses a multiple of the base-pitch angle. The flank in contact
-is 1 (drive), 0 (in the backlash) or -1 (back); the penetrations delta - b_t and
--(delta + b_t) and their rates tell the stepper when contact is lost or regained."""
-(A_L, A_BETA, A_ALPHA, A_EPS, A_B, A_DTE, A_K, A_F, A_NPAIRS, A_JLO, A_VIN, A_VOUT, A_RIN,
- A_ROUT, A_FLANK, A_PD, A_PDR, A_PB, A_PBR) = range(len(AUX_NAMES))
-AUTO_FLANK = 2
-"""``flank`` argument of ``rhs``: choose the flank from the state."""
-N_AUX = len(AUX_NAMES)
-
-
-@njit(cache=True, error_model="numpy")
-def segment_inputs(tau: float, seg: np.ndarray) -> tuple[float, float, float, float, float]:
-    """phi, omega, omega', T_in, T_load at time tau into the segment (linear interpolation)."""
-    h = seg[SEG_H]
-    if h > 0.0:
-        r = tau / h
-        wdot = (seg[SEG_W1] - seg[SEG_W0]) / h
-    else:
-        r = 0.0
-        wdot = 0.0
-    w = seg[SEG_W0] + (seg[SEG_W1] - seg[SEG_W0]) * r
-    phi = seg[SEG_PHI0] + seg[SEG_W0] * tau + 0.5 * wdot * tau * tau
-    t_in = seg[SEG_TIN0] + (seg[SEG_TIN1] - seg[SEG_TIN0]) * r
-    t_load = seg[SEG_TL0] + (seg[SEG_TL1] - seg[SEG_TL0]) * r
-    return phi, w, wdot, t_in, t_load
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def small_atan2(y: float, x: float) -> float:
-    """atan2(y, x), by its odd series while |y/x| < 0.01 (the centre line turns by
-    milliradians): the first neglected term, t^11 / 11, is below 1e-22 of the result, so
-    this is atan2 to the last bit that matters, at a fraction of its cost."""
-    if x > 0.0:
-        t = y / x
-        if -0.01 < t < 0.01:
-            t2 = t * t
-            return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 * (1.0 / 7.0 - t2 / 9.0))))
-    return math.atan2(y, x)
-
-
-@njit(cache=True, error_model="numpy")
-def contact_set(v_in: float, v_out: float, z_p: float) -> tuple[int, int]:
-    """Indices j_lo..j_hi of the tooth pairs in contact for the phases of ``contact_phases``."""
-    pitch = 2.0 * math.pi / z_p
-    return int(math.ceil(v_out / pitch)), int(math.floor(v_in / pitch))
 
 
 @njit(cache=True, error_model="numpy")
@@ -147,188 +178,55 @@ def rhs(tau: float, y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
     j_lo..j_hi are used. With ``flank`` = AUTO_FLANK the flank in contact (Appendix B's three
     cases) follows from the state; otherwise 1, 0 or -1 is used. The stepper freezes both
     inside a step so that the right-hand side is smooth there, and cuts steps where they
-    change.
+    change. The physics is in twin/rhs_kernels.py; this composes it.
     """
     phi, w, wdot, t_in, t_load = segment_inputs(tau, seg)
-    xp, yp, xg, yg, s = y[0], y[1], y[2], y[3], y[4]
-    vxp, vyp, vxg, vyg, vs = y[5], y[6], y[7], y[8], y[9]
-    rbp, rbg = P[RBP], P[RBG]
-    rsum = rbp + rbg
-    zp = P[ZP]
-    a, b = P[ACOEF], P[BCOEF]
-    alpha0 = P[ALPHA0]
-    dxp_ = xp - xg
-    dyp_ = yp - yg
     classic = P[KIND] == CLASSIC
-
-    # static transmission error, Eq. 26, on the nominal angle (z_p omega t at constant speed)
-    e = P[EA] * math.sin(zp * phi)
-    edot = P[EA] * zp * w * math.cos(zp * phi)
-
+    e, edot = static_transmission_error(phi, w, P)
     if classic:
-        l = P[L0]
-        beta = 0.0
-        alpha = alpha0
-        sg = math.sin(alpha0)
-        cg = math.cos(alpha0)
-        ddx_p, ddy_p, ddx_g, ddy_g = sg, cg, -sg, -cg
-        dbx_p = dby_p = dbx_g = dby_g = 0.0
-        big_u = phi + alpha0 + P[INV0]
-        b_t = P[B0]
+        (l, beta, alpha, l_sin_al, b_t, delta, big_u, ddx_p, ddy_p, ddx_g, ddy_g, dbx_p, dby_p,
+         dbx_g, dby_g, rate_in, rate_out) = mesh_geometry_classic(y, phi, w, e, P)
     else:
-        big_x = P[L0] + xg - xp
-        big_y = yg - yp
-        l = math.sqrt(big_x * big_x + big_y * big_y)
-        inv_l = 1.0 / l
-        beta = small_atan2(big_y, big_x)
-        # alpha from Eq. 3 and gamma = alpha - beta, with as few transcendental calls as possible
-        c_al = min(rsum * inv_l, 1.0)
-        s_al = math.sqrt(1.0 - c_al * c_al)
-        alpha = math.acos(c_al)
-        tan_al = s_al / c_al
-        s_be = big_y * inv_l
-        c_be = big_x * inv_l
-        sg = s_al * c_be - c_al * s_be
-        cg = c_al * c_be + s_al * s_be
-        dal_dl = inv_l / tan_al if s_al > 0.0 else 0.0
-        inv_l2 = inv_l * inv_l
-        # dL/dq and dbeta/dq for q = x_p, y_p, x_g, y_g (Eq. 1-2)
-        dl_xp, dl_yp, dl_xg, dl_yg = -c_be, -s_be, c_be, s_be
-        db_xp, db_yp = big_y * inv_l2, -big_x * inv_l2
-        db_xg, db_yg = -big_y * inv_l2, big_x * inv_l2
-        if P[DFORM] == 0.0:
-            # deflection from mid-backlash: only the turn of the centre line enters
-            # (a pure separation opens both flanks through b_t instead)
-            ddx_p, ddy_p = -rsum * db_xp, -rsum * db_yp
-            ddx_g, ddy_g = -rsum * db_xg, -rsum * db_yg
-        else:
-            g_trans = dxp_ * cg - dyp_ * sg  # d(delta)/d(gamma), Appendix B
-            ddx_p = sg + g_trans * (dal_dl * dl_xp - db_xp)
-            ddy_p = cg + g_trans * (dal_dl * dl_yp - db_yp)
-            ddx_g = -sg + g_trans * (dal_dl * dl_xg - db_xg)
-            ddy_g = -cg + g_trans * (dal_dl * dl_yg - db_yg)
-        dbt = rsum * tan_al * tan_al * dal_dl  # d(b_t)/dL, Eq. 27
-        dbx_p, dby_p, dbx_g, dby_g = dbt * dl_xp, dbt * dl_yp, dbt * dl_xg, dbt * dl_yg
-        inv_al = tan_al - alpha
-        big_u = phi + a * s + alpha - beta + P[INV0]
-        b_t = P[B0] + rsum * (inv_al - P[INV0])
+        (l, beta, alpha, l_sin_al, b_t, delta, big_u, ddx_p, ddy_p, ddx_g, ddy_g, dbx_p, dby_p,
+         dbx_g, dby_g, rate_in, rate_out) = mesh_geometry_dynamic(y, phi, w, e, P)
+    delta_dot = ddx_p * y[5] + ddy_p * y[6] + ddx_g * y[7] + ddy_g * y[8] - edot + y[9]
+    b_dot = dbx_p * y[5] + dby_p * y[6] + dbx_g * y[7] + dby_g * y[8]
 
-    # dynamic transmission error (Eq. 25, or measured from mid-backlash: see the module notes)
-    if classic or P[DFORM] != 0.0:
-        delta = dxp_ * sg + dyp_ * cg - e + s
-    else:
-        delta = s - rsum * beta - e
-    delta_dot = ddx_p * vxp + ddy_p * vyp + ddx_g * vxg + ddy_g * vyg - edot + vs
-    b_dot = dbx_p * vxp + dby_p * vyp + dbx_g * vxg + dby_g * vyg
-
-    # time-varying mesh stiffness: pairs in parallel (Eq. 13); contact runs from the gear's
-    # tip circle (Eq. 8, with the constant sqrt(r_ag^2 - r_bg^2)) to the pinion tip (Eq. 10)
-    l_sin_al = l * math.sin(alpha) if classic else l * s_al
-    u_lo = (l_sin_al - P[GTIP]) * P[IRBP]
-    u_hi = P[UEND]
-    pitch = 2.0 * math.pi / zp
-    if auto_set:
-        j_lo = int(math.ceil((big_u - u_hi) / pitch))
-        j_hi = int(math.floor((big_u - u_lo) / pitch))
-    k_m = 0.0
-    for j in range(j_lo, j_hi + 1):
-        u_p = big_u - j * pitch
-        u_g = (l_sin_al - rbp * u_p) * P[IRBG]  # Eq. 7
-        k_m += pair_stiffness(u_p, u_g, P[HERTZC], comp_p, P[UPMIN], P[IDUP], comp_g,
-                              P[UGMIN], P[IDUG])
-
-    # mesh force with backlash (Appendix B): drive contact, separation, back contact
-    if flank == AUTO_FLANK:
-        if delta > b_t:
-            flank = 1
-        elif delta < -b_t:
-            flank = -1
-        else:
-            flank = 0
-    if flank == 1:
-        f_m = k_m * (delta - b_t) + P[CM] * (delta_dot - b_dot)
-    elif flank == -1:
-        f_m = k_m * (delta + b_t) + P[CM] * (delta_dot + b_dot)
-    else:
-        f_m = 0.0
+    k_m, j_lo, j_hi, u_lo = mesh_stiffness(big_u, l_sin_al, P, comp_p, comp_g, j_lo, j_hi,
+                                           auto_set)
+    f_m, flank = mesh_force(delta, delta_dot, b_t, b_dot, k_m, P[CM], flank)
+    # generalised forces -F dp/dq of the penetration p = +-(delta -+ b_t)
     side = float(flank)
     q_xp = -f_m * (ddx_p - side * dbx_p)
     q_yp = -f_m * (ddy_p - side * dby_p)
     q_xg = -f_m * (ddx_g - side * dbx_g)
     q_yg = -f_m * (ddy_g - side * dby_g)
+    fbx, fby = pinion_support_force(y[0], y[1], phi, clearance, P, classic)
 
-    # supports: ball bearing with clearance (Eq. 20-23) or linear spring (Eq. 30)
-    if classic:
-        fbx = -P[KXPL] * xp
-        fby = -P[KYPL] * yp
-    else:
-        fbx, fby = ball_bearing_force_cs(xp, yp, clearance, P[KB], int(P[NB]), P[CAGE] * phi,
-                                         P[BCOS], P[BSIN])
-
-    # mass eccentricity (Eq. 28-29): total angles and their rates
-    mp, mg = P[MP], P[MG]
-    rho_p, rho_g = P[RHOP], P[RHOG]
-    ratio = zp / P[ZG]
-    phi_p = phi + a * s
-    phi_g = phi * ratio + b * s
-    w_p = w + a * vs
-    w_g = w * ratio + b * vs
-    wdot_g = wdot * ratio
-    if rho_p != 0.0:
-        sp, cp = math.sin(phi_p), math.cos(phi_p)
-    else:
-        sp, cp = 0.0, 1.0
-    if rho_g != 0.0:
-        sgg, cgg = math.sin(phi_g), math.cos(phi_g)
-    else:
-        sgg, cgg = 0.0, 1.0
-    gx, gy = P[GX], P[GY]
-    jp_e = P[JP] + mp * rho_p * rho_p
-    jg_e = P[JG] + mg * rho_g * rho_g
-    tau_gp = mp * rho_p * (cp * gy - sp * gx)
-    tau_gg = -mg * rho_g * (cgg * gy + sgg * gx)
-
-    f0 = q_xp + fbx - P[CXP] * vxp + mp * gx + mp * rho_p * (w_p * w_p * cp + sp * wdot)
-    f1 = q_yp + fby - P[CYP] * vyp + mp * gy + mp * rho_p * (w_p * w_p * sp - cp * wdot)
-    f2 = (q_xg - P[KXG] * xg - P[CXG] * vxg + mg * gx
-          + mg * rho_g * (w_g * w_g * cgg + sgg * wdot_g))
-    f3 = (q_yg - P[KYG] * yg - P[CYG] * vyg + mg * gy
-          + mg * rho_g * (-w_g * w_g * sgg + cgg * wdot_g))
+    sp, cp, sgg, cgg, w_p, w_g, wdot_g = eccentric_kinematics(phi, w, wdot, y[4], y[9], P)
+    ecc = eccentric_forces(sp, cp, sgg, cgg, w_p, w_g, wdot, wdot_g, P)
+    tau_gp, tau_gg = gravity_torques(sp, cp, sgg, cgg, P)
+    f0, f1, f2, f3 = frame_forces(y, q_xp, q_yp, q_xg, q_yg, fbx, fby, ecc, P)
+    # the s equation: torques through a and b, minus the mesh force and the nominal inertia
+    a, b = P[ACOEF], P[BCOEF]
+    jp_e = P[JP] + P[MP] * P[RHOP] * P[RHOP]
+    jg_e = P[JG] + P[MG] * P[RHOG] * P[RHOG]
     f_s = (a * (t_in + tau_gp) + b * (-t_load + tau_gg) - f_m
            - a * jp_e * wdot - b * jg_e * wdot_g)
     d_s = a * a * jp_e + b * b * jg_e
-    inv_mp, inv_mg = P[IMP], P[IMG]
-    dy[0] = vxp
-    dy[1] = vyp
-    dy[2] = vxg
-    dy[3] = vyg
-    dy[4] = vs
-    if rho_p == 0.0 and rho_g == 0.0:
-        s_acc = f_s / d_s
-        dy[5] = f0 * inv_mp
-        dy[6] = f1 * inv_mp
-        dy[7] = f2 * inv_mg
-        dy[8] = f3 * inv_mg
-    else:
-        # arrowhead mass matrix: the translations couple only with s (through eccentricity)
-        c0 = -mp * rho_p * a * sp
-        c1 = mp * rho_p * a * cp
-        c2 = -mg * rho_g * b * sgg
-        c3 = -mg * rho_g * b * cgg
-        num = f_s - (c0 * f0 + c1 * f1) * inv_mp - (c2 * f2 + c3 * f3) * inv_mg
-        den = d_s - (c0 * c0 + c1 * c1) * inv_mp - (c2 * c2 + c3 * c3) * inv_mg
-        s_acc = num / den
-        dy[5] = (f0 - c0 * s_acc) * inv_mp
-        dy[6] = (f1 - c1 * s_acc) * inv_mp
-        dy[7] = (f2 - c2 * s_acc) * inv_mg
-        dy[8] = (f3 - c3 * s_acc) * inv_mg
-    dy[9] = s_acc
+    dy[0] = y[5]
+    dy[1] = y[6]
+    dy[2] = y[7]
+    dy[3] = y[8]
+    dy[4] = y[9]
+    solve_accelerations(f0, f1, f2, f3, f_s, d_s, sp, cp, sgg, cgg, P, dy)
 
     if aux.shape[0] >= N_AUX:
+        zp = P[ZP]
         aux[A_L] = l
         aux[A_BETA] = beta
         aux[A_ALPHA] = alpha
-        aux[A_EPS] = (u_hi - u_lo) * zp / (2.0 * math.pi)
+        aux[A_EPS] = (P[UEND] - u_lo) * zp / (2.0 * math.pi)
         aux[A_B] = b_t
         aux[A_DTE] = delta
         aux[A_K] = k_m
@@ -336,18 +234,9 @@ def rhs(tau: float, y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
         aux[A_NPAIRS] = j_hi - j_lo + 1
         aux[A_JLO] = j_lo
         aux[A_VIN] = big_u - u_lo
-        aux[A_VOUT] = big_u - u_hi
-        if classic:
-            aux[A_RIN] = w
-            aux[A_ROUT] = w
-        else:
-            rel_vx = vxg - vxp
-            rel_vy = vyg - vyp
-            ldot = c_be * rel_vx + s_be * rel_vy
-            betadot = (c_be * rel_vy - s_be * rel_vx) * inv_l
-            udot = w + a * vs + ldot * dal_dl - betadot
-            aux[A_ROUT] = udot
-            aux[A_RIN] = udot - ldot / (rbp * s_al) if s_al > 0.0 else udot
+        aux[A_VOUT] = big_u - P[UEND]
+        aux[A_RIN] = rate_in
+        aux[A_ROUT] = rate_out
         aux[A_FLANK] = flank
         aux[A_PD] = delta - b_t
         aux[A_PDR] = delta_dot - b_dot
@@ -366,6 +255,8 @@ class Model:
     comp_g: np.ndarray = field(repr=False)
     mean_mesh_stiffness_N_per_m: float
     pinion_linear_stiffness_N_per_m: float
+    solver: Solver = field(default_factory=Solver)
+    """The numerics it was built with (tables, quadrature) and steps by default."""
 
     @property
     def clearance_m(self) -> float:
@@ -389,7 +280,7 @@ class Model:
         w = loads.speed_rpm * math.pi / 30.0 if speed_rad_s is None else speed_rad_s
         tin = loads.input_torque_mean_Nm if input_torque_Nm is None else input_torque_Nm
         tl = loads.load_torque_mean_Nm if load_torque_Nm is None else load_torque_Nm
-        return np.array([duration_s, phi0, w, w, tin, tin, tl, tl], dtype=np.float64)
+        return make_segments(duration_s, phi0, w, w, tin, tin, tl, tl)[0]
 
 
 def mean_static_mesh_stiffness(params: SystemParams, comp_p: np.ndarray, comp_g: np.ndarray,
@@ -408,12 +299,28 @@ def mean_static_mesh_stiffness(params: SystemParams, comp_p: np.ndarray, comp_g:
     return float(k.mean()), k, npairs
 
 
-def build_model(params: SystemParams, kind: str = "dynamic") -> Model:
-    """Pack the parameters and the stiffness tables for the compiled right-hand side."""
+def build_model(params: SystemParams, kind: ModelKind = "dynamic", *,
+                solver: Solver | None = None) -> Model:
+    """Pack the parameters and the stiffness tables for the compiled right-hand side.
+
+    Parameters
+    ----------
+    params : SystemParams
+        The physical parameter set (e.g. :func:`twin.parameter_sets.song2025`).
+    kind : {"dynamic", "classic"}
+        The paper's dynamic model (Eq. 28) or the classic one (Eq. 30).
+    solver : Solver, optional
+        Numerics: stiffness-table points, quadrature nodes and the default RK4 step.
+
+    Returns
+    -------
+    Model
+    """
     if kind not in MODEL_KINDS:
         raise ValueError(f"model kind {kind!r} is not one of {sorted(MODEL_KINDS)}")
+    solver = Solver() if solver is None else solver
     g, brg, sup, loads = params.gears, params.bearing, params.driven_support, params.loads
-    n_tab, n_quad = params.solver.stiffness_table_points, params.solver.quadrature_nodes
+    n_tab, n_quad = solver.stiffness_table_points, solver.quadrature_nodes
     curve_p = tooth_compliance_curve(g, "pinion", n_tab, n_quad)
     curve_g = tooth_compliance_curve(g, "gear", n_tab, n_quad)
     comp_p = np.ascontiguousarray(curve_p.compliance_m_per_N, dtype=np.float64)
@@ -447,7 +354,7 @@ def build_model(params: SystemParams, kind: str = "dynamic") -> Model:
     r_ag = g.addendum_radius_m("gear")
     P[GTIP] = math.sqrt(r_ag**2 - r_bg**2)
     P[UEND] = roll_end(r_bp, g.addendum_radius_m("pinion"))
-    P[DFORM] = MESH_DEFLECTION_FORMS.index(g.mesh_deflection_form)
+    P[DFORM] = DEFLECTION_FORM_CODES[g.mesh_deflection_form]
     P[EA] = g.ste_amplitude_m
     P[MP], P[MG] = g.mass_pinion_kg, g.mass_gear_kg
     P[JP], P[JG] = jp, jg
@@ -473,5 +380,6 @@ def build_model(params: SystemParams, kind: str = "dynamic") -> Model:
     P[GX] = loads.gravity_m_per_s2 * math.cos(grav_dir)
     P[GY] = loads.gravity_m_per_s2 * math.sin(grav_dir)
     return Model(params=params, kind=kind, P=P, comp_p=comp_p, comp_g=comp_g,
-                 mean_mesh_stiffness_N_per_m=k_mean, pinion_linear_stiffness_N_per_m=k_lin)
+                 mean_mesh_stiffness_N_per_m=k_mean, pinion_linear_stiffness_N_per_m=k_lin,
+                 solver=solver)
 

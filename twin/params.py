@@ -11,6 +11,9 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
+from typing import Literal, get_args
+
+from . import limits
 
 
 class ParameterError(ValueError):
@@ -38,7 +41,14 @@ def _check(name: str, value: float, lo: float | None = None, hi: float | None = 
         )
 
 
-MESH_DEFLECTION_FORMS = ("mid_backlash", "eq25_as_printed")
+MeshDeflectionForm = Literal["mid_backlash", "eq25_as_printed"]
+MESH_DEFLECTION_FORMS: tuple[str, ...] = get_args(MeshDeflectionForm)
+GearName = Literal["pinion", "gear"]
+"""Which gear of the pair: the driving ``pinion`` or the driven ``gear``."""
+GEAR_NAMES: tuple[str, ...] = get_args(GearName)
+ModelKind = Literal["dynamic", "classic"]
+"""The paper's dynamic model (Eq. 28) or the classic one (Eq. 30)."""
+MODEL_KIND_NAMES: tuple[str, ...] = get_args(ModelKind)
 
 
 @dataclass(frozen=True)
@@ -89,7 +99,7 @@ class GearPair:
     """rho_p, centre of mass offset (Section 5.2: zero)."""
     mass_eccentricity_gear_m: float = 0.0
     """rho_g, centre of mass offset (Section 5.2: zero)."""
-    mesh_deflection_form: str = "mid_backlash"
+    mesh_deflection_form: MeshDeflectionForm = "mid_backlash"
     """How the dynamic model measures the mesh deflection (see twin/model.py):
     ``mid_backlash`` (default): delta = s - (r_bp + r_bg) beta - e, the rigid-involute
     deflection from the middle of the backlash, with contact where |delta| > b_t (Eq. 27);
@@ -121,16 +131,16 @@ class GearPair:
             _check(name, getattr(self, name), 0.0)
         _check("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
         _check("mesh_damping_ratio", self.mesh_damping_ratio, 0.0, 1.0, lo_open=False)
-        _check("half_backlash0_m", self.half_backlash0_m, 0.0, 1e-3, lo_open=False)
-        _check("ste_amplitude_m", self.ste_amplitude_m, 0.0, 1e-3, lo_open=False)
+        _check("half_backlash0_m", self.half_backlash0_m, 0.0, limits.MAX_BACKLASH_M,
+               lo_open=False)
+        _check("ste_amplitude_m", self.ste_amplitude_m, 0.0, limits.MAX_BACKLASH_M,
+               lo_open=False)
         _check("clearance_coef", self.clearance_coef, 0.0, 1.0)
         rho_max = self.clearance_coef / (1.0 - math.sin(a0))
         _check("cutter_tip_radius_coef", self.cutter_tip_radius_coef, 0.0, rho_max + 1e-12,
                hi_open=False)
-        _check("mass_eccentricity_pinion_m", self.mass_eccentricity_pinion_m, 0.0, 0.01,
-               lo_open=False)
-        _check("mass_eccentricity_gear_m", self.mass_eccentricity_gear_m, 0.0, 0.01,
-               lo_open=False)
+        for name in ("mass_eccentricity_pinion_m", "mass_eccentricity_gear_m"):
+            _check(name, getattr(self, name), 0.0, limits.MAX_ECCENTRICITY_M, lo_open=False)
         if self.mesh_deflection_form not in MESH_DEFLECTION_FORMS:
             raise ParameterError(
                 f"mesh_deflection_form = {self.mesh_deflection_form!r} is out of range: "
@@ -147,8 +157,13 @@ class GearPair:
                a_std + self.module_m)
 
     # --- derived geometry (closed form) ---------------------------------------------------
-    def teeth(self, which: str) -> int:
-        return self.teeth_pinion if which == "pinion" else self.teeth_gear
+    def teeth(self, which: GearName) -> int:
+        """z of the ``pinion`` or the ``gear``; any other name is an error."""
+        if which == "pinion":
+            return self.teeth_pinion
+        if which == "gear":
+            return self.teeth_gear
+        raise ValueError(f"which gear: {which!r} is not one of {GEAR_NAMES}")
 
     def pitch_radius_m(self, which: str) -> float:
         return 0.5 * self.module_m * self.teeth(which)
@@ -213,7 +228,7 @@ class BallBearing:
         _check("width_m", self.width_m, 0.0)
         _check("damping_Ns_per_m", self.damping_Ns_per_m, 0.0, lo_open=False)
         _check("hertz_constant_N_per_m1p5", self.hertz_constant_N_per_m1p5, 0.0)
-        _check("clearance_m", self.clearance_m, 0.0, 1e-3, lo_open=False)
+        _check("clearance_m", self.clearance_m, 0.0, limits.MAX_CLEARANCE_M, lo_open=False)
 
     @property
     def cage_speed_ratio(self) -> float:
@@ -240,9 +255,25 @@ class LinearSupport:
             _check(f.name, getattr(self, f.name), 0.0, lo_open=lo_open)
 
 
+def check_operating_point(point: object) -> None:
+    """Validate speed_rpm and the four torque fields of a Loads or a Drive (twin.limits)."""
+    _check("speed_rpm", point.speed_rpm, 0.0, limits.MAX_SPEED_RPM, hi_open=False)
+    t_max = limits.MAX_TORQUE_ABS_NM
+    for name in ("input_torque_mean_Nm", "load_torque_mean_Nm"):
+        _check(name, getattr(point, name), -t_max, t_max)
+    for name in ("input_torque_amplitude_Nm", "load_torque_amplitude_Nm"):
+        _check(name, getattr(point, name), 0.0, t_max, lo_open=False)
+
+
 @dataclass(frozen=True)
 class Loads:
-    """Speed, torques (Eq. 31-32) and gravity."""
+    """The parameter set's nominal operating point (Table 1, Eq. 31-32) and gravity.
+
+    These are the means a model is linearised and started at (the classic model's bearing
+    stiffness, the static equilibrium). The operating conditions of a run are a
+    :class:`twin.drives.Drive`, whose defaults are these values and which
+    ``Drive.from_params`` builds from them.
+    """
 
     speed_rpm: float = 1000.0
     """Driving gear speed omega_p."""
@@ -260,18 +291,19 @@ class Loads:
     counter-clockwise: the paper's Eq. 28 puts -m g on the y lines, so -90 deg."""
 
     def __post_init__(self) -> None:
-        _check("speed_rpm", self.speed_rpm, 0.0, 20000.0, lo_open=True, hi_open=False)
-        for name in ("input_torque_mean_Nm", "load_torque_mean_Nm"):
-            _check(name, getattr(self, name), -1e5, 1e5)
-        for name in ("input_torque_amplitude_Nm", "load_torque_amplitude_Nm"):
-            _check(name, getattr(self, name), 0.0, 1e5, lo_open=False)
-        _check("gravity_m_per_s2", self.gravity_m_per_s2, 0.0, 100.0, lo_open=False)
+        check_operating_point(self)
+        _check("gravity_m_per_s2", self.gravity_m_per_s2, 0.0, limits.MAX_GRAVITY_M_PER_S2,
+               lo_open=False)
         _check("gravity_direction_deg", self.gravity_direction_deg, -360.0, 360.0, False, False)
 
 
 @dataclass(frozen=True)
 class Solver:
-    """Fixed-step integration settings of the compiled stepper (twin/integrate.py)."""
+    """Numerical settings: the stepper's step (twin/integrate.py) and the stiffness tables.
+
+    Not part of a parameter set (they describe how, not what, is computed): pass one to
+    ``twin.model.build_model(params, solver=...)``; ``simulate`` steps with the model's.
+    """
 
     max_step_s: float = 25e-6
     """Largest RK4 step; steps are also cut at tooth-contact switching instants."""
@@ -400,17 +432,39 @@ class EstimatorTuning:
             _check(name, getattr(self, name), 0.0)
 
 
+_GROUPS = {"gears": GearPair, "bearing": BallBearing, "driven_support": LinearSupport,
+           "loads": Loads}
+_RETIRED_GROUPS = ("solver", "estimator")
+"""Groups that older parameter files carry but a parameter set no longer holds: the numerics
+(``Solver``, now passed to ``build_model``) and the UKF tuning (now the estimator's own
+settings). ``from_dict`` skips them, so that the shipped recordings' true_parameters.json still
+load; a group of these that is still a field of ``SystemParams`` is read as before."""
+
+
 @dataclass(frozen=True)
 class SystemParams:
-    """Everything the model needs: a named, frozen parameter set."""
+    """A named, frozen parameter set: the plant's physics and its nominal operating point.
+
+    Parameters
+    ----------
+    name : str
+        Name of the set (``song2025`` for :func:`twin.parameter_sets.song2025`).
+    gears, bearing, driven_support, loads
+        The groups; their defaults are the song2025 values.
+    """
 
     name: str = "song2025"
     gears: GearPair = field(default_factory=GearPair)
     bearing: BallBearing = field(default_factory=BallBearing)
     driven_support: LinearSupport = field(default_factory=LinearSupport)
     loads: Loads = field(default_factory=Loads)
-    solver: Solver = field(default_factory=Solver)
     estimator: EstimatorTuning = field(default_factory=EstimatorTuning)
+
+    @property
+    def solver(self) -> Solver:
+        """Deprecated: the default numerics. Pass a :class:`Solver` to ``build_model`` and read
+        ``model.solver`` instead; kept for code that still reads ``params.solver``."""
+        return Solver()
 
     def replace(self, **changes: object) -> SystemParams:
         """Copy with dotted-name changes, e.g. ``replace(**{"bearing.clearance_m": 2e-5})``."""
@@ -423,8 +477,19 @@ class SystemParams:
             else:
                 top[key] = value
         for group, vals in groups.items():
+            if group not in self._groups():
+                raise ParameterError(f"unknown parameter group {group!r}: allowed "
+                                     f"{sorted(self._groups())}")
             top[group] = dataclasses.replace(getattr(self, group), **vals)
         return dataclasses.replace(self, **top)
+
+    @classmethod
+    def _groups(cls) -> dict[str, type]:
+        kinds = dict(_GROUPS)
+        names = {f.name for f in dataclasses.fields(cls)}
+        if "estimator" in names:
+            kinds["estimator"] = EstimatorTuning
+        return kinds
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -433,41 +498,105 @@ class SystemParams:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: dict) -> SystemParams:
-        kinds = {"gears": GearPair, "bearing": BallBearing, "driven_support": LinearSupport,
-                 "loads": Loads, "solver": Solver,
-                 "estimator": EstimatorTuning}
-        kwargs: dict[str, object] = {"name": data.get("name", "custom")}
+    def from_dict(cls, data: object) -> SystemParams:
+        """The set a parameter file holds; any malformed part is a one-line ParameterError.
+
+        Groups missing from ``data`` take the song2025 values; an unknown group or parameter
+        is an error (a typo must not silently give the defaults); the retired groups
+        ``solver`` and ``estimator`` of older files are skipped (see ``_RETIRED_GROUPS``).
+        """
+        if not isinstance(data, dict):
+            raise ParameterError("a parameter file must hold a JSON object of groups, got "
+                                 f"{type(data).__name__}")
+        kinds = cls._groups()
+        unknown = sorted(str(k) for k in data
+                         if k not in kinds and k != "name" and k not in _RETIRED_GROUPS)
+        if unknown:
+            raise ParameterError(f"unknown parameter groups {unknown}: allowed "
+                                 f"{sorted(kinds)} (and name)")
+        name = data.get("name", "custom")
+        if not isinstance(name, str):
+            raise ParameterError(f"name must be a string, got {type(name).__name__}")
+        kwargs: dict[str, object] = {"name": name}
         for key, kind in kinds.items():
-            if key in data:
-                known = {f.name for f in dataclasses.fields(kind)}
-                unknown = set(data[key]) - known
-                if unknown:
-                    raise ParameterError(f"unknown parameters in {key}: {sorted(unknown)}")
-                kwargs[key] = kind(**data[key])
+            if key not in data:
+                continue
+            group = data[key]
+            if not isinstance(group, dict):
+                raise ParameterError(f"parameter group {key!r} must be a JSON object, got "
+                                     f"{'null' if group is None else type(group).__name__}")
+            known = {f.name for f in dataclasses.fields(kind)}
+            unknown_names = set(map(str, group)) - known
+            if unknown_names:
+                raise ParameterError(f"unknown parameters in {key}: {sorted(unknown_names)}")
+            try:
+                kwargs[key] = kind(**group)
+            except TypeError as exc:  # e.g. a value a comparison cannot take
+                raise ParameterError(f"invalid parameters in {key}: {exc}") from None
         return cls(**kwargs)  # type: ignore[arg-type]
 
 
 def song2025() -> SystemParams:
-    """Tables 1-2 of Song et al. 2025 as printed, plus the documented open choices."""
-    return SystemParams()
+    """Tables 1-2 of Song et al. 2025 (see :func:`twin.parameter_sets.song2025`)."""
+    from .parameter_sets import song2025 as _song2025
+
+    return _song2025()
 
 
-PARAMETER_SETS = {"song2025": song2025}
+def _parameter_sets() -> dict:
+    from .parameter_sets import PARAMETER_SETS
+
+    return PARAMETER_SETS
+
+
+def _json_depth(obj: object, stop: int) -> int:
+    """Nesting depth of decoded JSON, counted without recursion up to ``stop``."""
+    depth, level = 0, [obj]
+    while level and depth <= stop:
+        nxt: list = []
+        for o in level:
+            if isinstance(o, dict):
+                nxt.extend(o.values())
+            elif isinstance(o, list):
+                nxt.extend(o)
+        if nxt or any(isinstance(o, (dict, list)) for o in level):
+            depth += 1
+        level = nxt
+    return depth
 
 
 def load_parameters(name_or_path: str) -> SystemParams:
-    """A named set (``song2025``) or a JSON file written by ``SystemParams.to_json``."""
-    if name_or_path in PARAMETER_SETS:
-        return PARAMETER_SETS[name_or_path]()
+    """A named set (``song2025``) or a JSON file written by ``SystemParams.to_json``.
+
+    Every problem with the file (missing, unreadable, too large, not JSON, nested too deeply,
+    not a parameter set) is a one-line :class:`ParameterError`.
+    """
+    sets = _parameter_sets()
+    if name_or_path in sets:
+        return sets[name_or_path]()
     try:
-        with open(name_or_path, encoding="utf-8") as fh:
-            data = json.load(fh)
+        with open(name_or_path, "rb") as fh:
+            raw = fh.read(limits.MAX_PARAMETER_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ParameterError(
-            f"unknown parameter set {name_or_path!r}: use one of {sorted(PARAMETER_SETS)} "
-            "or a JSON file"
+            f"unknown parameter set {name_or_path!r}: use one of {sorted(sets)} or a JSON file"
         ) from None
-    except json.JSONDecodeError as exc:
+    except OSError as exc:
+        raise ParameterError(f"cannot read parameter file {name_or_path!r}: "
+                             f"{exc.strerror or exc}") from None
+    if len(raw) > limits.MAX_PARAMETER_FILE_BYTES:
+        raise ParameterError(f"parameter file {name_or_path!r} is larger than "
+                             f"{limits.MAX_PARAMETER_FILE_BYTES} bytes")
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ParameterError(f"parameter file {name_or_path!r} is not valid JSON: {exc}") from None
+    except RecursionError:
+        data = None
+        depth = limits.MAX_PARAMETER_FILE_DEPTH + 1
+    else:
+        depth = _json_depth(data, limits.MAX_PARAMETER_FILE_DEPTH)
+    if depth > limits.MAX_PARAMETER_FILE_DEPTH:
+        raise ParameterError(f"parameter file {name_or_path!r} is nested deeper than "
+                             f"{limits.MAX_PARAMETER_FILE_DEPTH} levels")
     return SystemParams.from_dict(data)

@@ -18,7 +18,8 @@ from scipy.optimize import root
 from .bearing import static_deflection_m
 from .drives import Drive
 from .integrate import run_segments
-from .model import (
+from .layout import (
+    ACC_NAMES,
     ACOEF,
     AUX_NAMES,
     BCOEF,
@@ -26,20 +27,10 @@ from .model import (
     GY,
     N_AUX,
     N_STATE,
-    NSEG,
-    SEG_H,
-    SEG_PHI0,
-    SEG_TIN0,
-    SEG_TIN1,
-    SEG_TL0,
-    SEG_TL1,
-    SEG_W0,
-    SEG_W1,
-    Model,
+    STATE_NAMES,
+    make_segments,
 )
-
-ACC_NAMES = ("a_xp", "a_yp", "a_xg", "a_yg")
-STATE_NAMES = ("x_p_m", "y_p_m", "x_g_m", "y_g_m", "s_m", "vx_p", "vy_p", "vx_g", "vy_g", "vs")
+from .model import Model
 
 
 def segment_table(drive: Drive, t_start_s: float, n: int, dt_s: float,
@@ -47,12 +38,8 @@ def segment_table(drive: Drive, t_start_s: float, n: int, dt_s: float,
     """Segments of one sample period each from ``t_start_s``; also the angle at their end."""
     t = t_start_s + dt_s * np.arange(n + 1)
     w, phi, t_in, t_load = drive.sample(t, phi0_rad)
-    segs = np.empty((n, NSEG))
-    segs[:, SEG_H] = dt_s
-    segs[:, SEG_PHI0] = phi[:-1]
-    segs[:, SEG_W0], segs[:, SEG_W1] = w[:-1], w[1:]
-    segs[:, SEG_TIN0], segs[:, SEG_TIN1] = t_in[:-1], t_in[1:]
-    segs[:, SEG_TL0], segs[:, SEG_TL1] = t_load[:-1], t_load[1:]
+    segs = make_segments(dt_s, phi[:-1], w[:-1], w[1:], t_in[:-1], t_in[1:], t_load[:-1],
+                         t_load[1:])
     return segs, float(phi[-1])
 
 
@@ -158,7 +145,7 @@ def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float =
     if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
         raise ValueError(f"sample_rate_hz must be positive, got {sample_rate_hz!r}")
     clearance = model.clearance_m if clearance_m is None else clearance_m
-    h_max = model.params.solver.max_step_s if max_step_s is None else max_step_s
+    h_max = model.solver.max_step_s if max_step_s is None else max_step_s
     dt = 1.0 / sample_rate_hz
     n_settle = int(round(settle_s * sample_rate_hz))
     n_keep = int(round(duration_s * sample_rate_hz))

@@ -115,14 +115,12 @@ def warm_up(tracker, params: SystemParams) -> None:
     import numpy as np
 
     from twin.drives import RPM_TO_RAD_S
-    from twin.model import NSEG
+    from twin.layout import make_segments
 
     lo = params.loads
     w = lo.speed_rpm * RPM_TO_RAD_S
-    segs = np.array([[1e-4, 0.0, w, w, lo.input_torque_mean_Nm, lo.input_torque_mean_Nm,
-                      lo.load_torque_mean_Nm, lo.load_torque_mean_Nm]] * 20)
-    assert segs.shape[1] == NSEG
-    segs[:, 1] = np.arange(20) * w * 1e-4
+    t_in, t_load = lo.input_torque_mean_Nm, lo.load_torque_mean_Nm
+    segs = make_segments(1e-4, np.arange(20) * w * 1e-4, w, w, t_in, t_in, t_load, t_load)
     acc = np.full((20, 4), np.nan)
     tracker.process(segs, np.arange(1, 21, dtype=np.int64) * 100_000, acc)
     tracker.reset()

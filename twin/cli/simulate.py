@@ -147,8 +147,7 @@ def run(args: argparse.Namespace) -> int:
     changes: dict = {}
     if args.bearing_clearance_um is not None:
         changes["bearing.clearance_m"] = args.bearing_clearance_um * 1e-6
-    if args.max_step_us is not None:
-        changes["solver.max_step_s"] = args.max_step_us * 1e-6
+    max_step_s = None if args.max_step_us is None else args.max_step_us * 1e-6
     if changes:
         params = params.replace(**changes)
     speed = params.loads.speed_rpm if args.speed_rpm is None else args.speed_rpm
@@ -157,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
     long_run = args.duration_s + args.settle_s > 2.0
     progress = Progress("simulate", enabled=None if long_run else False)
     result = simulate(model, drive, args.duration_s, settle_s=args.settle_s,
-                      sample_rate_hz=args.sample_rate_hz, progress=progress)
+                      sample_rate_hz=args.sample_rate_hz, max_step_s=max_step_s,
+                      progress=progress)
     summary = summarise(result)
     write_outputs(result, params, args, model, drive)
     if args.json:

@@ -319,8 +319,7 @@ def _tooth_stiffness_summary(p: SystemParams) -> dict:
     from twin.stiffness import tooth_compliance, tooth_compliance_curve
 
     g = p.gears
-    curve = tooth_compliance_curve(g, "pinion", p.solver.stiffness_table_points,
-                                   p.solver.quadrature_nodes)
+    curve = tooth_compliance_curve(g, "pinion")  # the default numerics (twin.params.Solver)
     u = np.linspace(curve.u_min, curve.u_max, 9)
     direct = tooth_compliance(g, "pinion", u)
     k = 1.0 / curve.compliance_m_per_N

@@ -138,10 +138,8 @@ def fig03(params, path: Path) -> Path:
     with plt.rc_context(STYLE):
         fig, ax = _fig(1, 2, "Fig. 3 counterpart: tooth stiffness by the potential-energy "
                        "method (Eq. 12-18)", height=4.6)
-        curve = tooth_compliance_curve(g, "pinion", params.solver.stiffness_table_points,
-                                       params.solver.quadrature_nodes)
-        curve_g = tooth_compliance_curve(g, "gear", params.solver.stiffness_table_points,
-                                         params.solver.quadrature_nodes)
+        curve = tooth_compliance_curve(g, "pinion")  # default numerics (twin.params.Solver)
+        curve_g = tooth_compliance_curve(g, "gear")
         u = curve.u
         deg = np.degrees(np.arctan(u))
         kh = hertz_stiffness_N_per_m(g)
