@@ -1,36 +1,48 @@
-"""Digital twin of a spur gear pair on ball bearings (Song et al. 2025, Machines 13, 230)."""
+"""Digital twin of a spur gear pair on ball bearings (Song et al. 2025, Machines 13, 230).
 
-import hashlib
-import os
-from pathlib import Path
+The notebook surface is lazy, so that ``import twin`` (and ``twin.signals``) stays cheap: the
+compiled model, numba and scipy load on the first use of one of these names.
+
+- :func:`simulate` -- a drive through the model, as a :class:`twin.api.Result`;
+- :func:`song2025` -- the paper's parameter set; :class:`Drive` -- the operating conditions;
+- :func:`replay` -- the virtual sensor over a recorded MCAP file;
+- :class:`VirtualSensor` -- the UKF virtual sensor itself.
+
+Examples
+--------
+>>> import twin
+>>> result = twin.simulate(twin.song2025(), twin.Drive(speed_rpm=2000.0), duration_s=0.05)
+>>> sorted(result.keys())[:3]
+['a_xg', 'a_xp', 'a_yg']
+"""
+
+from __future__ import annotations
 
 __version__ = "0.1.0"
 
-
-def _configure_numba_cache() -> None:
-    """Give numba's on-disk cache a directory keyed by the hash of every twin source file.
-
-    numba's ``cache=True`` checks only the file that defines a function, so a compiled
-    stepper that inlines the right-hand side of another module would keep running the old
-    physics after that module changed. Keying the whole cache on all sources makes any edit
-    recompile everything once. A user's own NUMBA_CACHE_DIR is respected.
-    """
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for path in sorted(here.glob("*.py")):  # the kernels live in the top-level modules
-        digest.update(path.relative_to(here).as_posix().encode())
-        digest.update(path.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    cache_dir = base / "gear-twin" / f"numba-{__version__}-{digest.hexdigest()[:16]}"
-    try:
-        cache_dir.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return  # numba falls back to __pycache__ next to the sources
-    from numba.core import config
-
-    config.CACHE_DIR = str(cache_dir)
+_LAZY = {
+    "simulate": ("twin.api", "simulate"),
+    "replay": ("twin.api", "replay"),
+    "Result": ("twin.api", "Result"),
+    "song2025": ("twin.parameter_sets", "song2025"),
+    "Drive": ("twin.drives", "Drive"),
+    "SystemParams": ("twin.params", "SystemParams"),
+    "load_parameters": ("twin.params", "load_parameters"),
+    "VirtualSensor": ("twin.estimator", "VirtualSensor"),
+}
+__all__ = ["__version__", *_LAZY]
 
 
-_configure_numba_cache()
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'twin' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

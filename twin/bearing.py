@@ -13,6 +13,7 @@ import math
 from numba import njit
 from scipy.optimize import brentq
 
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 from .params import BallBearing
 
 

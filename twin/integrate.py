@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 from .model import (
     A_FLANK,
     A_JLO,

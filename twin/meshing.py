@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 from .params import GearPair
 
 

@@ -53,7 +53,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from . import meshing
+from . import (
+    meshing,
+    numba_cache,  # noqa: F401  (first: see twin/numba_cache.py)
+)
 from .bearing import static_deflection_m
 from .layout import (  # noqa: F401  (re-exported: the packed layouts' indices)
     A_ALPHA,

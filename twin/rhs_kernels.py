@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 from .bearing import ball_bearing_force_cs
 from .layout import (
     ACOEF,

@@ -31,6 +31,7 @@ from .layout import (
     make_segments,
 )
 from .model import Model
+from .results import Columns
 
 
 def segment_table(drive: Drive, t_start_s: float, n: int, dt_s: float,
@@ -94,8 +95,13 @@ def static_equilibrium(model: Model, input_torque_Nm: float, load_torque_Nm: flo
 
 
 @dataclass
-class SimulationResult:
-    """Samples at the end of each sample period (data time ``t_s`` from the drive's start)."""
+class SimulationResult(Columns):
+    """Samples at the end of each sample period (data time ``t_s`` from the drive's start).
+
+    ``keys()`` lists the fields (time, the model's derived outputs, the state and the
+    gear-centre accelerations), ``units`` their units; ``result["dte_m"]`` is one field, and
+    ``to_dict()`` / ``to_pandas()`` give them all.
+    """
 
     model_kind: str
     speed_rpm: float
@@ -109,7 +115,15 @@ class SimulationResult:
     simulated_s: float
     """Data time integrated, settling included."""
 
+    def keys(self) -> list[str]:
+        return ["t_s", *AUX_NAMES, *STATE_NAMES, *ACC_NAMES]
+
+    def __len__(self) -> int:
+        return self.t_s.size
+
     def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t_s":
+            return self.t_s
         if name in AUX_NAMES:
             return self.aux[:, AUX_NAMES.index(name)]
         if name in ACC_NAMES:

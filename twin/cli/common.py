@@ -11,6 +11,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from twin.limits import MAX_SPEED_RPM
+
 
 def positive_float(text: str) -> float:
     try:
@@ -34,8 +36,9 @@ def non_negative_float(text: str) -> float:
 
 def speed_rpm(text: str) -> float:
     v = positive_float(text)
-    if v > 20000:
-        raise argparse.ArgumentTypeError(f"speed must be in (0, 20000] rpm, got {text!r}")
+    if v > MAX_SPEED_RPM:
+        raise argparse.ArgumentTypeError(f"speed must be in (0, {MAX_SPEED_RPM:g}] rpm, got "
+                                         f"{text!r}")
     return v
 
 

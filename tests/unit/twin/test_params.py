@@ -59,3 +59,88 @@ def test_unknown_parameter_set_and_bad_file(tmp_path):
     data["gears"]["wobble"] = 1
     with pytest.raises(ParameterError, match="unknown parameters"):
         SystemParams.from_dict(data)
+
+
+def test_song2025_is_a_written_out_set_with_its_citation():
+    from twin.parameter_sets import CITATIONS, PARAMETER_SETS
+
+    assert "Machines 2025, 13, 230" in CITATIONS["song2025"]
+    assert set(PARAMETER_SETS) == set(CITATIONS)
+    # written out value by value; the dataclass defaults document the same set
+    assert song2025() == SystemParams()
+
+
+def test_numerics_are_not_part_of_a_parameter_set(tmp_path):
+    from twin.model import build_model
+    from twin.params import Solver
+
+    assert "solver" not in song2025().to_dict()
+    model = build_model(song2025(), solver=Solver(max_step_s=10e-6, stiffness_table_points=64))
+    assert model.solver.max_step_s == 10e-6 and model.comp_p.shape == (64,)
+    # an older file with a solver group still loads; the group is ignored
+    old = song2025().to_dict() | {"solver": {"max_step_s": 1e-5}}
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(old))
+    assert load_parameters(str(path)) == song2025()
+
+
+@pytest.mark.parametrize("content, message", [
+    ("[1, 2]", "must hold a JSON object of groups, got list"),
+    ('{"bearing": 5}', "group 'bearing' must be a JSON object, got int"),
+    ('{"gears": [1]}', "group 'gears' must be a JSON object, got list"),
+    ('{"loads": null}', "group 'loads' must be a JSON object, got null"),
+    ('{"bearings": {"clearance_m": 1e-5}}', "unknown parameter groups \\['bearings'\\]"),
+    ('{"name": 3}', "name must be a string"),
+    ('{"bearing": {"clearance_m": "big"}}', "clearance_m must be a number"),
+    ("[" * 50 + "]" * 50, "nested deeper than"),
+    ("[" * 100000 + "]" * 100000, "nested deeper than"),
+    ('{"gears": {"mesh_deflection_form": []}}', "mesh_deflection_form"),
+    ("\xff\xfe", "not valid JSON"),
+])
+def test_malformed_parameter_files_give_one_line_errors(tmp_path, content, message):
+    path = tmp_path / "p.json"
+    path.write_bytes(content.encode("latin-1") if content.startswith("\xff") else content.encode())
+    with pytest.raises(ParameterError, match=message) as info:
+        load_parameters(str(path))
+    assert "\n" not in str(info.value)
+
+
+def test_a_directory_as_parameter_file_is_a_one_line_error(tmp_path):
+    with pytest.raises(ParameterError, match="cannot read parameter file"):
+        load_parameters(str(tmp_path))
+
+
+def test_teeth_of_an_unknown_gear_is_an_error():
+    g = song2025().gears
+    assert (g.teeth("pinion"), g.teeth("gear")) == (20, 20)
+    with pytest.raises(ValueError, match="'pinon' is not one of"):
+        g.teeth("pinon")
+    with pytest.raises(ValueError):
+        g.pitch_radius_m("wheel")
+
+
+def test_the_speed_limit_is_one_number_for_drives_loads_and_the_cli():
+    import argparse
+
+    from twin.cli.common import speed_rpm
+    from twin.drives import Drive
+    from twin.limits import MAX_SPEED_RPM
+
+    Drive(speed_rpm=MAX_SPEED_RPM)
+    song2025().replace(**{"loads.speed_rpm": MAX_SPEED_RPM})
+    assert speed_rpm(str(MAX_SPEED_RPM)) == MAX_SPEED_RPM
+    over = MAX_SPEED_RPM * (1 + 1e-9)
+    with pytest.raises(ParameterError):
+        Drive(speed_rpm=over)
+    with pytest.raises(ParameterError):
+        song2025().replace(**{"loads.speed_rpm": over})
+    with pytest.raises(argparse.ArgumentTypeError):
+        speed_rpm(repr(over))
+
+
+def test_drive_defaults_are_the_parameter_sets_operating_point():
+    from twin.drives import Drive
+
+    assert Drive() == Drive.from_params(song2025())
+    with pytest.raises(ParameterError, match="input_torque_amplitude_Nm"):
+        Drive(input_torque_amplitude_Nm=-1.0)
