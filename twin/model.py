@@ -302,6 +302,22 @@ def mean_static_mesh_stiffness(params: SystemParams, comp_p: np.ndarray, comp_g:
     return float(k.mean()), k, npairs
 
 
+def classic_bearing_stiffness(params: SystemParams) -> float:
+    """The classic model's linear bearing (Eq. 30): the ball bearing's secant stiffness under
+    the static mesh load of the set's mean torques, with zero clearance (N/m)."""
+    g, brg, loads = params.gears, params.bearing, params.loads
+    r_bp, r_bg = g.base_radius_m("pinion"), g.base_radius_m("gear")
+    jp, jg = g.inertia_pinion_kgm2, g.inertia_gear_kgm2
+    d = jg * r_bp**2 + jp * r_bg**2
+    f_static = (jg * r_bp * loads.input_torque_mean_Nm
+                + jp * r_bg * loads.load_torque_mean_Nm) / d
+    # the mesh pushes the pinion along -n = -(sin alpha_0, cos alpha_0)
+    load_dir = math.atan2(-math.cos(g.pressure_angle0_rad), -math.sin(g.pressure_angle0_rad))
+    defl = static_deflection_m(dataclasses.replace(brg, clearance_m=0.0), abs(f_static),
+                               load_dir)
+    return abs(f_static) / defl if defl > 0 else brg.hertz_constant_N_per_m1p5 * 1e-3
+
+
 def build_model(params: SystemParams, kind: ModelKind = "dynamic", *,
                 solver: Solver | None = None) -> Model:
     """Pack the parameters and the stiffness tables for the compiled right-hand side.
@@ -336,14 +352,7 @@ def build_model(params: SystemParams, kind: ModelKind = "dynamic", *,
     d = jg * r_bp**2 + jp * r_bg**2
     grav_dir = math.radians(loads.gravity_direction_deg)
 
-    # secant stiffness of the ball bearing under the static mesh load (classic model, Eq. 30)
-    f_static = (jg * r_bp * loads.input_torque_mean_Nm
-                + jp * r_bg * loads.load_torque_mean_Nm) / d
-    # the mesh pushes the pinion along -n = -(sin alpha_0, cos alpha_0)
-    load_dir = math.atan2(-math.cos(g.pressure_angle0_rad), -math.sin(g.pressure_angle0_rad))
-    defl = static_deflection_m(dataclasses.replace(brg, clearance_m=0.0), abs(f_static),
-                               load_dir)
-    k_lin = abs(f_static) / defl if defl > 0 else brg.hertz_constant_N_per_m1p5 * 1e-3
+    k_lin = classic_bearing_stiffness(params)
 
     P = np.zeros(NPARAM)
     P[KIND] = MODEL_KINDS[kind]

@@ -7,9 +7,11 @@ writing a function like :func:`song2025` and listing it in ``PARAMETER_SETS``.
 
 from __future__ import annotations
 
+import json
 import math
 
-from .params import BallBearing, GearPair, LinearSupport, Loads, SystemParams
+from . import limits
+from .params import BallBearing, GearPair, LinearSupport, Loads, ParameterError, SystemParams
 
 SONG2025_CITATION = (
     "Song, J.; Hou, L.; Ma, R.; Li, Z.; Lin, R.; Chen, Y.; Chen, Y.; Saeed, N.A. Nonlinear "
@@ -93,3 +95,56 @@ def song2025() -> SystemParams:
 PARAMETER_SETS = {"song2025": song2025}
 """The named sets ``load_parameters`` and ``--parameters`` accept."""
 CITATIONS = {"song2025": SONG2025_CITATION}
+
+
+def _json_depth(obj: object, stop: int) -> int:
+    """Nesting depth of decoded JSON, counted without recursion up to ``stop``."""
+    depth, level = 0, [obj]
+    while level and depth <= stop:
+        nxt: list = []
+        for o in level:
+            if isinstance(o, dict):
+                nxt.extend(o.values())
+            elif isinstance(o, list):
+                nxt.extend(o)
+        if nxt or any(isinstance(o, (dict, list)) for o in level):
+            depth += 1
+        level = nxt
+    return depth
+
+
+def load_parameters(name_or_path: str) -> SystemParams:
+    """A named set (``song2025``) or a JSON file written by ``SystemParams.to_json``.
+
+    Every problem with the file (missing, unreadable, too large, not JSON, nested too deeply,
+    not a parameter set) is a one-line :class:`ParameterError`.
+    """
+    sets = PARAMETER_SETS
+    if name_or_path in sets:
+        return sets[name_or_path]()
+    try:
+        with open(name_or_path, "rb") as fh:
+            raw = fh.read(limits.MAX_PARAMETER_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise ParameterError(
+            f"unknown parameter set {name_or_path!r}: use one of {sorted(sets)} or a JSON file"
+        ) from None
+    except OSError as exc:
+        raise ParameterError(f"cannot read parameter file {name_or_path!r}: "
+                             f"{exc.strerror or exc}") from None
+    if len(raw) > limits.MAX_PARAMETER_FILE_BYTES:
+        raise ParameterError(f"parameter file {name_or_path!r} is larger than "
+                             f"{limits.MAX_PARAMETER_FILE_BYTES} bytes")
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"parameter file {name_or_path!r} is not valid JSON: {exc}") from None
+    except RecursionError:
+        data = None
+        depth = limits.MAX_PARAMETER_FILE_DEPTH + 1
+    else:
+        depth = _json_depth(data, limits.MAX_PARAMETER_FILE_DEPTH)
+    if depth > limits.MAX_PARAMETER_FILE_DEPTH:
+        raise ParameterError(f"parameter file {name_or_path!r} is nested deeper than "
+                             f"{limits.MAX_PARAMETER_FILE_DEPTH} levels")
+    return SystemParams.from_dict(data)

@@ -543,60 +543,8 @@ def song2025() -> SystemParams:
     return _song2025()
 
 
-def _parameter_sets() -> dict:
-    from .parameter_sets import PARAMETER_SETS
-
-    return PARAMETER_SETS
-
-
-def _json_depth(obj: object, stop: int) -> int:
-    """Nesting depth of decoded JSON, counted without recursion up to ``stop``."""
-    depth, level = 0, [obj]
-    while level and depth <= stop:
-        nxt: list = []
-        for o in level:
-            if isinstance(o, dict):
-                nxt.extend(o.values())
-            elif isinstance(o, list):
-                nxt.extend(o)
-        if nxt or any(isinstance(o, (dict, list)) for o in level):
-            depth += 1
-        level = nxt
-    return depth
-
-
 def load_parameters(name_or_path: str) -> SystemParams:
-    """A named set (``song2025``) or a JSON file written by ``SystemParams.to_json``.
+    """A named set or a JSON parameter file (see :func:`twin.parameter_sets.load_parameters`)."""
+    from .parameter_sets import load_parameters as _load
 
-    Every problem with the file (missing, unreadable, too large, not JSON, nested too deeply,
-    not a parameter set) is a one-line :class:`ParameterError`.
-    """
-    sets = _parameter_sets()
-    if name_or_path in sets:
-        return sets[name_or_path]()
-    try:
-        with open(name_or_path, "rb") as fh:
-            raw = fh.read(limits.MAX_PARAMETER_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise ParameterError(
-            f"unknown parameter set {name_or_path!r}: use one of {sorted(sets)} or a JSON file"
-        ) from None
-    except OSError as exc:
-        raise ParameterError(f"cannot read parameter file {name_or_path!r}: "
-                             f"{exc.strerror or exc}") from None
-    if len(raw) > limits.MAX_PARAMETER_FILE_BYTES:
-        raise ParameterError(f"parameter file {name_or_path!r} is larger than "
-                             f"{limits.MAX_PARAMETER_FILE_BYTES} bytes")
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ParameterError(f"parameter file {name_or_path!r} is not valid JSON: {exc}") from None
-    except RecursionError:
-        data = None
-        depth = limits.MAX_PARAMETER_FILE_DEPTH + 1
-    else:
-        depth = _json_depth(data, limits.MAX_PARAMETER_FILE_DEPTH)
-    if depth > limits.MAX_PARAMETER_FILE_DEPTH:
-        raise ParameterError(f"parameter file {name_or_path!r} is nested deeper than "
-                             f"{limits.MAX_PARAMETER_FILE_DEPTH} levels")
-    return SystemParams.from_dict(data)
+    return _load(name_or_path)

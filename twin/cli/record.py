@@ -35,6 +35,7 @@ import numpy as np
 
 from twin import __version__
 from twin.drives import Drive
+from twin.limits import MAX_SPEED_RPM
 from twin.model import A_ALPHA, A_BETA, A_L, ACOEF, BCOEF
 from twin.params import load_parameters
 from twin.plant import Plant
@@ -112,7 +113,8 @@ def add_parser(sub) -> None:
                    help="constant speed, linear run-up over 10-90 %% of the drive, or load "
                         "steps (+100 N m at 1/3, -150 N m at 2/3)")
     p.add_argument("--speed-rpm", type=speed_rpm_type, required=True,
-                   help="driving gear speed (the start speed of a run-up), (0, 20000]")
+                   help="driving gear speed (the start speed of a run-up), "
+                        f"(0, {MAX_SPEED_RPM:g}]")
     p.add_argument("--to-speed-rpm", type=speed_rpm_type, default=None,
                    help="end speed of a run-up (required for --profile runup)")
     p.add_argument("--duration-s", type=positive_float, required=True,
