@@ -103,6 +103,7 @@ class Drive:
         return cls(**fields)  # type: ignore[arg-type]
 
     def speed_rad_s(self, t_s: np.ndarray) -> np.ndarray:
+        """Pinion speed (rad/s) at data times ``t_s``."""
         t = np.asarray(t_s, dtype=np.float64)
         w0 = self.speed_rpm * RPM_TO_RAD_S
         if self.to_speed_rpm is None:
@@ -112,6 +113,7 @@ class Drive:
         return w0 + (w1 - w0) * r
 
     def load_step_Nm(self, t_s: np.ndarray) -> np.ndarray:
+        """The load torque added by the load steps at data times ``t_s`` (N m)."""
         t = np.asarray(t_s, dtype=np.float64)
         extra = np.zeros_like(t)
         for t_step, d_torque in self.load_steps:
@@ -130,7 +132,20 @@ class Drive:
 
     def sample(self, t_s: np.ndarray, phi0_rad: float = 0.0
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Speed (rad/s), angle (rad), T_1 and T_2 (N m) on a grid of times."""
+        """Speed, nominal angle and both torques on a grid of times.
+
+        Parameters
+        ----------
+        t_s : array_like
+            Increasing data times, s.
+        phi0_rad : float
+            Nominal pinion angle at ``t_s[0]``.
+
+        Returns
+        -------
+        speed_rad_s, phi_rad, input_torque_Nm, load_torque_Nm : numpy.ndarray
+            The angle is the trapezoidal integral of the speed (exact for a linear speed).
+        """
         t = np.asarray(t_s, dtype=np.float64)
         w = self.speed_rad_s(t)
         phi = np.empty_like(t)

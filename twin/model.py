@@ -249,7 +249,10 @@ def rhs(tau: float, y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
 
 @dataclass(frozen=True)
 class Model:
-    """A compiled gear-bearing model: packed constants and the two tooth-compliance tables."""
+    """A compiled gear-bearing model: packed constants and the two tooth-compliance tables.
+
+    Built by :func:`build_model`; ``P`` follows ``twin.layout.PARAMS``.
+    """
 
     params: SystemParams
     kind: str
@@ -267,7 +270,26 @@ class Model:
 
     def derivative(self, tau: float, y: np.ndarray, seg: np.ndarray,
                    clearance_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """dy/dt and the auxiliary outputs (contact set from the state) — for tools and tests."""
+        """dy/dt and the derived outputs at one instant (contact from the state).
+
+        Parameters
+        ----------
+        tau : float
+            Time into the segment, s.
+        y : array_like
+            The state (N_STATE,).
+        seg : numpy.ndarray
+            The input segment (NSEG,), e.g. from :meth:`constant_segment`.
+        clearance_m : float, optional
+            Bearing clearance instead of the model's.
+
+        Returns
+        -------
+        dy : numpy.ndarray
+            The state's rate (N_STATE,); dy[5:9] are the gear-centre accelerations.
+        aux : numpy.ndarray
+            The derived outputs (N_AUX,), named by ``AUX_NAMES``.
+        """
         dy = np.empty(N_STATE)
         aux = np.empty(N_AUX)
         c = self.clearance_m if clearance_m is None else clearance_m

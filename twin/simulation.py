@@ -50,6 +50,22 @@ def static_equilibrium(model: Model, input_torque_Nm: float, load_torque_Nm: flo
 
     Solved in scaled units (0.1 mm, kN) from a guess built from the bearing's static
     deflection, so that the clearance's zero-stiffness band does not stall the solver.
+
+    Parameters
+    ----------
+    model : Model
+        The compiled model (:func:`twin.model.build_model`).
+    input_torque_Nm, load_torque_Nm : float
+        T_1 and T_2 held constant.
+    clearance_m : float, optional
+        Bearing clearance instead of the model's.
+    phi_rad : float
+        Nominal pinion angle (the ball positions depend on it).
+
+    Returns
+    -------
+    numpy.ndarray
+        The state (N_STATE,): displacements and s at rest, rates zero.
     """
     g = model.params.gears
     clearance = model.clearance_m if clearance_m is None else clearance_m
@@ -150,7 +166,36 @@ def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float =
     """Integrate ``settle_s + duration_s`` of the drive; keep the last ``duration_s``.
 
     Starts from the static equilibrium under the drive's mean torques unless ``y0`` is given.
-    ``progress`` is called with the fraction done after each chunk.
+    :func:`twin.simulate` is the same from a parameter set.
+
+    Parameters
+    ----------
+    model : Model
+        The compiled model.
+    drive : Drive
+        Speed and torques over data time.
+    duration_s, settle_s : float
+        Data time kept, after ``settle_s`` integrated and discarded.
+    sample_rate_hz : float
+        Output clock; each sample period is one input segment.
+    clearance_m : float, optional
+        Bearing clearance instead of the model's.
+    max_step_s : float, optional
+        Largest RK4 step instead of ``model.solver.max_step_s``.
+    y0 : numpy.ndarray, optional
+        Start state instead of the static equilibrium.
+    progress : callable, optional
+        Called with the fraction done after each chunk of ``chunk_s``.
+
+    Returns
+    -------
+    SimulationResult
+        The samples at the end of each sample period, by field name.
+
+    Raises
+    ------
+    FloatingPointError
+        When the integration diverges (a step too large).
     """
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
