@@ -81,7 +81,7 @@ def main() -> int:
     model = build_model(params)
     drive = Drive.from_params(params, RPM)
     print(f"model: {model.kind}, {RPM:g} rpm, Eq. 31-32 torques, accel clock {RATE:g} Hz, "
-          f"default step {params.solver.max_step_s * 1e6:g} us")
+          f"default step {model.solver.max_step_s * 1e6:g} us")
 
     # settle once, then measure every method from the same state
     warm = simulate(model, drive, 0.01, settle_s=0.3)
@@ -89,7 +89,7 @@ def main() -> int:
     n_acc = 500 if args.quick else 2000  # accuracy window: 50 or 200 ms
     t_ref, ref, _ = run_stepper(model, drive, y0, n_acc, 0.5e-6)
     peak = np.abs(ref[:, A_DTE]).max()
-    t_def, out, steps = run_stepper(model, drive, y0, n_acc, params.solver.max_step_s)
+    t_def, out, steps = run_stepper(model, drive, y0, n_acc, model.solver.max_step_s)
     err_def = np.abs(out[:, A_DTE] - ref[:, A_DTE]).max() / peak
     t_50, out50, _ = run_stepper(model, drive, y0, n_acc, 50e-6)
     err_50 = np.abs(out50[:, A_DTE] - ref[:, A_DTE]).max() / peak

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
+from .layout import FLANK_BACK, FLANK_DRIVE, FLANK_NONE
 from .model import (
     A_FLANK,
     A_JLO,
@@ -75,11 +76,12 @@ def _time_to_zero(p: float, rate: float, min_dt: float) -> float:
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _flank_at(p_drive: float, p_back: float) -> int:
+    """The flank in contact for the drive and back penetrations."""
     if p_drive > 0.0:
-        return 1
+        return FLANK_DRIVE
     if p_back > 0.0:
-        return -1
-    return 0
+        return FLANK_BACK
+    return FLANK_NONE
 
 
 @njit(cache=True, error_model="numpy")

@@ -160,6 +160,8 @@ NPARAM = PARAMS.size
 DYNAMIC, CLASSIC = 0, 1
 MODEL_KINDS = {"dynamic": DYNAMIC, "classic": CLASSIC}
 FORM_MID_BACKLASH, FORM_EQ25 = 0, 1
+FLANK_DRIVE, FLANK_NONE, FLANK_BACK = 1, 0, -1
+"""The flank in contact (aux ``flank``): drive side, in the backlash, back side."""
 DEFLECTION_FORM_CODES = {"mid_backlash": FORM_MID_BACKLASH, "eq25_as_printed": FORM_EQ25}
 
 # --- the right-hand side's derived outputs ------------------------------------------------------

@@ -31,6 +31,9 @@ from .layout import (
     CYP,
     DFORM,
     EA,
+    FLANK_BACK,
+    FLANK_DRIVE,
+    FLANK_NONE,
     FORM_MID_BACKLASH,
     GTIP,
     GX,
@@ -256,14 +259,14 @@ def mesh_force(delta: float, delta_dot: float, b_t: float, b_dot: float, k_m: fl
     """
     if flank == AUTO_FLANK:
         if delta > b_t:
-            flank = 1
+            flank = FLANK_DRIVE
         elif delta < -b_t:
-            flank = -1
+            flank = FLANK_BACK
         else:
-            flank = 0
-    if flank == 1:
+            flank = FLANK_NONE
+    if flank == FLANK_DRIVE:
         return k_m * (delta - b_t) + c_m * (delta_dot - b_dot), flank
-    if flank == -1:
+    if flank == FLANK_BACK:
         return k_m * (delta + b_t) + c_m * (delta_dot + b_dot), flank
     return 0.0, flank
 
