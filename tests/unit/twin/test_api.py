@@ -113,3 +113,31 @@ def test_replay_gives_the_twins_outputs_over_a_recording():
     l_eq = model.derivative(0.0, y_eq, model.constant_segment(1.0, speed_rad_s=0.0))[1][A_L]
     assert abs(l.mean() - l_eq) < 2e-6
     assert out.summary.accepted > 0 and out.summary.rejected == 0
+
+
+def test_every_compiled_kernel_caches_in_the_source_keyed_directory():
+    """numba picks the cache directory when a function is decorated: every module that
+    compiles must have configured it first (by importing twin.numba_cache)."""
+    code = """
+import importlib, os, pkgutil, sys
+os.environ.pop('NUMBA_CACHE_DIR', None)
+import twin
+from numba.core.registry import CPUDispatcher
+names = [m.name for m in pkgutil.iter_modules(twin.__path__, 'twin.')]
+for name in names:
+    importlib.import_module(name)
+import twin.numba_cache as c
+checked, wrong = 0, []
+for name in names:
+    for attr, obj in vars(sys.modules[name]).items():
+        cache = getattr(obj, '_cache', None) if isinstance(obj, CPUDispatcher) else None
+        if cache is not None and hasattr(cache, '_cache_path'):
+            checked += 1
+            if not cache._cache_path.startswith(c.CACHE_DIR):
+                wrong.append(f'{name}.{attr}')
+print(checked, wrong)
+"""
+    out = run_python(code)
+    assert out.returncode == 0, out.stderr
+    checked, wrong = out.stdout.split(" ", 1)
+    assert int(checked) >= 20 and wrong.strip() == "[]", out.stdout
