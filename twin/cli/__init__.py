@@ -22,6 +22,8 @@ COMMANDS = {
     "run": "run",
     "replay": "replay",
     "demo": "demo",
+    "fleet": "fleet",
+    "status": "status",
 }
 
 

@@ -11,6 +11,7 @@ from twin.loop import LoopConfig, PacedSource, TwinLoop, summary_dict
 from twin.params import load_parameters
 
 from . import CliError
+from .batch import add_batch_args, run_batch
 from .common import Progress, positive_float, print_json
 from .live import add_loop_args, close_sinks, file_sinks, fmt_um, make_tracker, setup_logging
 
@@ -21,17 +22,22 @@ def add_parser(sub) -> None:
         description="Feed a recording's /drive/*, /sensors/accel and /truth/state to the twin's "
                     "loop, as fast as possible or paced, and report the final estimate (and its "
                     "error when the recording carries truth).")
-    p.add_argument("file", metavar="FILE.mcap", help="recorded drive (twin record, twin run)")
+    p.add_argument("files", nargs="+", metavar="FILE.mcap",
+                   help="recorded drive (twin record, twin run); several drives are replayed "
+                        "as a batch, one summary row each (--jobs, --dask, --scheduler)")
     add_loop_args(p)
     p.add_argument("--pace", action="store_true", help="replay in real time")
     p.add_argument("--speedup", type=positive_float, default=1.0,
                    help="with --pace: data seconds per wall second (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_batch_args(p)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
 
 
-def run(args: argparse.Namespace) -> int:
+def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
+    """Run the loop on ``args.file`` and return the JSON-ready summary (``--json``'s keys);
+    ``extra_sinks`` see every output too (batch runs collect the estimates with one)."""
     from bridges.mcap_io import NotMcapError
     from bridges.sources import McapSource
 
@@ -50,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     if t_first is None:
         raise CliError(f"{args.file} holds no drive (no speed, torque or accelerometer data)")
     span = max(1, t_last - t_first)
-    sinks = file_sinks(args, params, "twin replay")
+    own_sinks = file_sinks(args, params, "twin replay")
+    sinks = [*own_sinks, *extra_sinks]
     loop_src = PacedSource(source, args.speedup) if args.pace else source
     progress = Progress("twin replay", enabled=args.progress)
     try:
@@ -63,18 +70,27 @@ def run(args: argparse.Namespace) -> int:
         summary = loop.run(loop_src, on_status=on_status)
         progress.done()
     finally:
-        close_sinks(sinks)
+        close_sinks(own_sinks)
     d = summary_dict(summary)
     d["file"] = args.file
     d["estimator"] = args.estimator
+    return d
+
+
+def run(args: argparse.Namespace) -> int:
+    if len(args.files) > 1 or args.jobs is not None or args.dask or args.scheduler:
+        return run_batch(args)
+    args.file = args.files[0]
+    d = replay_drive(args)
     if args.json:
         print_json(d)
         return 0
     est = d["estimate"] or {}
-    print(f"twin replay: {args.file}: {summary.duration_s:.2f} s of data in "
-          f"{summary.wall_s:.2f} s (x{summary.realtime_factor:.1f} real time while computing)")
-    print(f"  messages: {summary.accepted} accepted, {summary.rejected} rejected "
-          f"{json.dumps(summary.rejected_by_reason)}; held blocks {summary.held_blocks}")
+    print(f"twin replay: {args.file}: {d['duration_s']:.2f} s of data in "
+          f"{d['wall_s']:.2f} s (x{d['realtime_factor']:.1f} real time while computing)")
+    m = d["messages"]
+    print(f"  messages: {m['accepted']} accepted, {m['rejected']} rejected "
+          f"{json.dumps(m['rejected_by_reason'])}; held blocks {d['held_blocks']}")
     if est:
         line = (f"  bearing clearance {fmt_um(est['bearing_clearance_m'])} +/- "
                 f"{fmt_um(est['bearing_clearance_std_m'])} um, centre distance "

@@ -1,0 +1,303 @@
+"""``twin fleet``, ``twin status`` and batch replays, tested as deployed: real twin processes,
+real Zenoh routers meshed on loopback (no scouting), real recordings."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bridges import zenoh_io as bz
+from bridges.mcap_io import is_finished, read_raw
+from twin.cli import main
+from twin.cli.fleet_config import FleetConfigError, load_fleet, schema_text
+
+ROOT = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def _twin(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "twin.cli", *args], env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+
+
+def _status(endpoint: str) -> dict:
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "status", "--json", "--connect",
+                          endpoint, "--mode", "client", "--timeout-s", "1"], env=ENV,
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)["assets"]
+
+
+def _wait(predicate, timeout_s: float, every_s: float = 0.5):
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            return value
+        time.sleep(every_s)
+
+
+def _stop(proc: subprocess.Popen, sig=signal.SIGTERM, timeout_s: float = 30.0) -> str:
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out or ""
+
+
+def _fleet_file(tmp: Path, endpoint: str, assets: list[str], estimator: str = "none",
+                extra: str = "") -> Path:
+    lines = ["[zenoh]", f'connect = ["{endpoint}"]', 'mode = "client"', "",
+             "[supervisor]", "backoff_initial_s = 0.3", "backoff_max_s = 2.0",
+             "stop_timeout_s = 20", "", "[defaults]", f'estimator = "{estimator}"',
+             'out_dir = "logs"', extra, ""]
+    for a in assets:
+        lines += ["[[asset]]", f'name = "{a}"', ""]
+    path = tmp / "fleet.toml"
+    path.write_text("\n".join(lines))
+    return path
+
+
+# --------------------------------------------------------------------------- the fleet file
+
+
+def test_schema_file_is_the_one_the_code_checks_against():
+    assert (ROOT / "docs" / "fleet.schema.json").read_text() == schema_text()
+
+
+@pytest.mark.parametrize("body, message", [
+    ('[[asset]]\nname = "a"\n', "give a config file or connect endpoints"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n', "'asset' is a required property"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a b"\n', "asset.0.name"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\nestimator = "kf"\n',
+     "asset.0.estimator"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\nmcapp = true\n',
+     "mcapp"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[defaults]\nestimater = "ukf"\n'
+     '[[asset]]\nname = "a"\n', "estimater"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\n[[asset]]\nname = "a"\n',
+     "used twice"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\nparameters = "x.json"\n',
+     "no such file"),
+    ('[zenoh]\nconfig = "missing.json5"\n[[asset]]\nname = "a"\n', "no such file"),
+    ('[zenoh\n', "not valid TOML"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[supervisor]\nbackoff_initial_s = 5\n'
+     'backoff_max_s = 1\n[[asset]]\nname = "a"\n', "backoff_max_s"),
+])
+def test_a_bad_fleet_file_is_one_line_naming_the_key(tmp_path, body, message, capsys):
+    path = tmp_path / "f.toml"
+    path.write_text(body)
+    with pytest.raises(FleetConfigError, match=message):
+        load_fleet(path)
+    assert main(["fleet", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message.split("'")[0] in err
+
+
+def test_fleet_file_defaults_and_paths(tmp_path):
+    (tmp_path / "cal").mkdir()
+    (tmp_path / "cal" / "a2.json").write_text("{}")
+    path = tmp_path / "f.toml"
+    path.write_text('[zenoh]\nconnect=["tcp/127.0.0.1:7447"]\nmode="client"\n'
+                    '[defaults]\nestimator="none"\nout_dir="out"\n'
+                    '[[asset]]\nname="a1"\n'
+                    '[[asset]]\nname="a2"\nestimator="ukf"\nparameters="cal/a2.json"\n')
+    fleet = load_fleet(path)
+    a1, a2 = fleet.assets
+    assert (a1.estimator, a2.estimator) == ("none", "ukf")
+    assert a1.prefix == "gearbox/a1" and a1.directory == tmp_path / "out" / "a1"
+    assert a2.parameters == str(tmp_path / "cal" / "a2.json")
+    assert fleet.zenoh.args() == ["--connect", "tcp/127.0.0.1:7447", "--mode", "client"]
+
+
+def test_a_missing_or_odd_fleet_path_is_one_line(tmp_path, capsys):
+    assert main(["fleet", str(tmp_path / "none.toml")]) == 2
+    assert main(["fleet", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert "no such fleet file" in err[0] and "not a regular file" in err[1]
+
+
+# --------------------------------------------------------------------------- supervision
+
+
+def _supervisor_info(session, asset: str) -> dict | None:
+    for reply in session.get(f"gearbox/{asset}/fleet/supervisor", timeout=1.0):
+        if reply.ok is not None:
+            return json.loads(reply.ok.payload.to_bytes())
+    return None
+
+
+def test_a_crashed_twin_is_restarted_with_backoff_and_sigterm_finishes_every_file(tmp_path):
+    port = bz.free_loopback_port()
+    endpoint = bz.loopback_endpoint(port)
+    fleet_path = _fleet_file(tmp_path, endpoint, ["solo"])
+    with bz.run_router(endpoint), bz.open_session(
+            bz.make_config(connect=endpoint, mode="client")) as session:
+        fleet = _twin("fleet", str(fleet_path), cwd=tmp_path)
+        try:
+            info = _wait(lambda: (i := _supervisor_info(session, "solo")) and i["pid"] and i,
+                         60)
+            assert info and info["state"] == "running" and info["restarts"] == 0, info
+            first_pid = info["pid"]
+            _wait(lambda: list((tmp_path / "logs" / "solo").glob("*.mcap")), 30)
+            os.kill(first_pid, signal.SIGKILL)  # a crash
+            info = _wait(lambda: (i := _supervisor_info(session, "solo"))
+                         and i["restarts"] == 1 and i["pid"] and i, 60)
+            assert info and info["pid"] != first_pid and info["last_exit_code"] == -9, info
+            # the restarted twin is a new process with its own files: wait for them
+            _wait(lambda: len(list((tmp_path / "logs" / "solo").glob("*.mcap"))) == 2, 30)
+            time.sleep(1.0)
+        finally:
+            out = _stop(fleet)
+    assert fleet.returncode == 0, out
+    assert "restart 1 in 0.3 s" in out and "1 restart in all" in out, out
+    pieces = sorted((tmp_path / "logs" / "solo").glob("*.mcap"))
+    assert len(pieces) == 2
+    # the SIGKILLed twin's file is recoverable; the stopped one is finished
+    assert is_finished(pieces[-1])
+    with pytest.warns(UserWarning):
+        list(read_raw(pieces[0]))
+
+
+def test_sigint_stops_the_fleet_with_130(tmp_path):
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
+    fleet_path = _fleet_file(tmp_path, endpoint, ["x"])
+    with bz.run_router(endpoint):
+        fleet = _twin("fleet", str(fleet_path), cwd=tmp_path)
+        _wait(lambda: list((tmp_path / "logs" / "x").glob("*.mcap")), 60)
+        out = _stop(fleet, signal.SIGINT)
+    assert fleet.returncode == 130, out
+
+
+# --------------------------------------------------------------------------- as deployed
+
+
+def test_three_assets_through_two_meshed_routers(tmp_path):
+    """Plants on router A, twins (a fleet) on router B, A and B meshed router to router. The
+    fleet view shows all three assets; a killed plant makes its asset stale, the others go
+    on; SIGTERM stops the fleet with every file finished."""
+    port_a, port_b = bz.free_loopback_port(), bz.free_loopback_port()
+    ep_a, ep_b = bz.loopback_endpoint(port_a), bz.loopback_endpoint(port_b)
+    assets = ["line-1", "line-2", "line-3"]
+    fleet_path = _fleet_file(tmp_path, ep_b, assets, estimator="ukf")
+    router_b = bz.make_config(listen=ep_b, connect=ep_a, mode="router")
+    plants: dict[str, subprocess.Popen] = {}
+    with bz.run_router(ep_a), bz.open_session(router_b):
+        fleet = _twin("fleet", str(fleet_path), cwd=tmp_path)
+        try:
+            for i, a in enumerate(assets):
+                plants[a] = _twin("plant", "--prefix", f"gearbox/{a}", "--connect", ep_a,
+                                  "--mode", "client", "--speed-rpm", "1000",
+                                  "--duration-s", "60", "--seed", str(i),
+                                  "--bearing-clearance-um", str(10 + 2 * i), "--wait-s", "90")
+
+            def all_estimating():
+                rows = _status(ep_b)
+                ok = all(rows.get(a, {}).get("bearing_clearance_m") is not None
+                         and rows[a]["state"] == "running" and rows[a]["plant_alive"]
+                         for a in assets)
+                return rows if ok else None
+
+            rows = _wait(all_estimating, 120, every_s=1.0)
+            assert rows, _status(ep_b)
+            for i, a in enumerate(assets):
+                r = rows[a]
+                assert r["twin_alive"] and r["supervisor_state"] == "running"
+                assert r["restarts"] == 0 and r["rejected"] == 0
+                assert r["health"] in ("ok", "degraded", "recovering")
+                assert r["center_distance_m"] == pytest.approx(0.2001, abs=1e-3)
+            plants["line-2"].kill()
+            plants["line-2"].wait()
+
+            def line_2_stale():
+                rows = _status(ep_b)
+                r = rows.get("line-2", {})
+                return rows if (r.get("state") == "stale_input" and not r.get("plant_alive")) \
+                    else None
+
+            rows = _wait(line_2_stale, 30, every_s=1.0)
+            assert rows, _status(ep_b)
+            later = _wait(lambda: (r := _status(ep_b)) and all(
+                r[a]["estimate_t_ns"] > rows[a]["estimate_t_ns"] for a in ("line-1", "line-3"))
+                and r, 30, every_s=1.0)
+            assert later, "the other two assets stopped estimating"
+            assert all(later[a]["state"] == "running" for a in ("line-1", "line-3"))
+        finally:
+            for p in plants.values():
+                _stop(p, timeout_s=10)
+            out = _stop(fleet)
+    assert fleet.returncode == 0, out
+    for a in assets:
+        files = list((tmp_path / "logs" / a).glob("*.mcap"))
+        assert len(files) == 1 and is_finished(files[0]), (a, out)
+
+
+# --------------------------------------------------------------------------- batch replays
+
+
+@pytest.fixture(scope="module")
+def short_drives(tmp_path_factory) -> list[Path]:
+    d = tmp_path_factory.mktemp("drives")
+    paths = []
+    for i, (rpm, c) in enumerate(((1000, 10), (3500, 20), (2000, 15))):
+        p = d / f"d{i}.mcap"
+        assert main(["record", "--profile", "constant", "--speed-rpm", str(rpm),
+                     "--duration-s", "0.4", "--bearing-clearance-um", str(c), "--seed", str(i),
+                     "--settle-s", "0.1", "--out", str(p)]) == 0
+        paths.append(p)
+    return paths
+
+
+def _replay_json(args: list[str]) -> dict:
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "replay", *args, "--json"],
+                         env=ENV, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def _comparable(d: dict) -> dict:
+    return {k: d[k] for k in ("estimate", "truth", "messages", "blocks", "samples",
+                              "estimates", "duration_s")}
+
+
+def test_batch_replays_give_the_serial_estimates(short_drives, capsys):
+    from twin.cli.batch import replay_task
+
+    serial = [replay_task(str(p), {"estimator": "ukf"}) for p in short_drives]
+    assert all(s["estimates"]["count"] > 10 for s in serial)
+    assert len({s["estimates"]["sha256"] for s in serial}) == 3
+    pooled = _replay_json([*map(str, short_drives), "--jobs", "2"])
+    assert pooled["engine"] == "2 local processes"
+    on_dask = _replay_json([*map(str, short_drives), "--jobs", "2", "--dask"])
+    assert on_dask["engine"].startswith("a Dask LocalCluster")
+    for batch in (pooled, on_dask):
+        assert [d["file"] for d in batch["drives"]] == [str(p) for p in short_drives]
+        assert [_comparable(d) for d in batch["drives"]] == [_comparable(s) for s in serial]
+    # the one-drive command agrees with the task it is made of
+    one = _replay_json([str(short_drives[0])])
+    assert one["estimate"] == serial[0]["estimate"]
+
+
+def test_batch_table_and_errors(short_drives, tmp_path, capsys):
+    assert main(["replay", str(short_drives[0]), str(short_drives[1]), "--jobs", "1",
+                 "--estimator", "none"]) == 0
+    out = capsys.readouterr().out
+    assert "2 drives on 1 local process" in out and "d0.mcap" in out and "d1.mcap" in out
+    assert main(["replay", str(short_drives[0]), str(tmp_path / "nope.mcap")]) == 2
+    assert main(["replay", str(short_drives[0]), str(short_drives[1]),
+                 "--mcap", str(tmp_path / "x.mcap")]) == 2
+    assert main(["replay", str(short_drives[0]), "--jobs", "0"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert "no such recording" in err[0] and "for one drive" in err[1] and "--jobs" in err[2]
