@@ -88,7 +88,7 @@ def replay_task(path: str, options: dict) -> dict:
     try:
         d = replay_drive(args, extra_sinks=(collector,))
     except CliError as exc:
-        return {"file": path, "error": str(exc)}
+        return {"file": path, "failure": str(exc)}
     d["estimates"] = {"count": len(collector.estimates),
                       "sha256": estimates_digest(collector.estimates)}
     return d
@@ -142,8 +142,8 @@ def run_dask(paths: list[str], options: dict, jobs: int, scheduler: str | None) 
 
 
 def _row(d: dict) -> list[str]:
-    if "error" in d:
-        return [os.path.basename(d["file"]), "error: " + d["error"]] + [""] * 5
+    if "failure" in d:
+        return [os.path.basename(d["file"]), "failed: " + d["failure"]] + [""] * 5
     est = d.get("estimate") or {}
     tr = d.get("truth") or {}
 
@@ -159,7 +159,8 @@ def _row(d: dict) -> list[str]:
 HEADERS = ["drive", "data s", "wall s", "accepted", "clearance um", "true um", "health"]
 
 
-def print_table(results: list[dict], wall_s: float, engine: str, out=sys.stdout) -> None:
+def print_table(results: list[dict], wall_s: float, engine: str, out=None) -> None:
+    out = out or sys.stdout
     rows = [_row(d) for d in results]
     title = f"twin replay: {len(results)} drives on {engine} in {wall_s:.1f} s"
     try:
@@ -203,4 +204,4 @@ def run_batch(args: argparse.Namespace) -> int:
         print_json({"engine": engine, "wall_s": wall, "drives": results})
     else:
         print_table(results, wall, engine)
-    return 2 if any("error" in d for d in results) else 0
+    return 2 if any("failure" in d for d in results) else 0
