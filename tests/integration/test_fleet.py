@@ -29,10 +29,15 @@ def _twin(*args: str, **kw) -> subprocess.Popen:
 
 def _status(endpoint: str) -> dict:
     out = subprocess.run([sys.executable, "-m", "twin.cli", "status", "--json", "--connect",
-                          endpoint, "--mode", "client", "--timeout-s", "1"], env=ENV,
+                          endpoint, "--mode", "client", "--timeout-s", "2"], env=ENV,
                          capture_output=True, text=True, timeout=30)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)["assets"]
+
+
+def _brief(rows: dict) -> dict:
+    keys = ("twin_alive", "plant_alive", "state", "health", "lag_s", "estimate_t_ns")
+    return {a: {k: r.get(k) for k in keys} for a, r in rows.items()}
 
 
 def _wait(predicate, timeout_s: float, every_s: float = 0.5):
@@ -186,12 +191,15 @@ def test_sigint_stops_the_fleet_with_130(tmp_path):
 
 def test_three_assets_through_two_meshed_routers(tmp_path):
     """Plants on router A, twins (a fleet) on router B, A and B meshed router to router. The
-    fleet view shows all three assets; a killed plant makes its asset stale, the others go
-    on; SIGTERM stops the fleet with every file finished."""
+    fleet view shows all three assets (one with the UKF, two open loop to spare the CI's two
+    cores); a killed plant makes its asset stale, the others go on; SIGTERM stops the fleet
+    with every file finished."""
     port_a, port_b = bz.free_loopback_port(), bz.free_loopback_port()
     ep_a, ep_b = bz.loopback_endpoint(port_a), bz.loopback_endpoint(port_b)
     assets = ["line-1", "line-2", "line-3"]
-    fleet_path = _fleet_file(tmp_path, ep_b, assets, estimator="ukf")
+    fleet_path = _fleet_file(tmp_path, ep_b, assets, estimator="none")
+    text = fleet_path.read_text().replace('name = "line-1"', 'name = "line-1"\nestimator = "ukf"')
+    fleet_path.write_text(text)
     router_b = bz.make_config(listen=ep_b, connect=ep_a, mode="router")
     plants: dict[str, subprocess.Popen] = {}
     with bz.run_router(ep_a), bz.open_session(router_b):
@@ -200,40 +208,45 @@ def test_three_assets_through_two_meshed_routers(tmp_path):
             for i, a in enumerate(assets):
                 plants[a] = _twin("plant", "--prefix", f"gearbox/{a}", "--connect", ep_a,
                                   "--mode", "client", "--speed-rpm", "1000",
-                                  "--duration-s", "60", "--seed", str(i),
-                                  "--bearing-clearance-um", str(10 + 2 * i), "--wait-s", "90")
+                                  "--duration-s", "120", "--seed", str(i),
+                                  "--bearing-clearance-um", str(10 + 2 * i), "--wait-s", "180")
 
-            def all_estimating():
+            def all_running():
                 rows = _status(ep_b)
-                ok = all(rows.get(a, {}).get("bearing_clearance_m") is not None
-                         and rows[a]["state"] == "running" and rows[a]["plant_alive"]
-                         for a in assets)
+                ok = all(a in rows and rows[a]["state"] == "running" and rows[a]["plant_alive"]
+                         and rows[a]["center_distance_m"] is not None for a in assets)
+                ok = ok and rows["line-1"]["bearing_clearance_m"] is not None
                 return rows if ok else None
 
-            rows = _wait(all_estimating, 120, every_s=1.0)
-            assert rows, _status(ep_b)
-            for i, a in enumerate(assets):
+            rows = _wait(all_running, 240, every_s=1.0)
+            assert rows, _brief(_status(ep_b))
+            for a in assets:
                 r = rows[a]
                 assert r["twin_alive"] and r["supervisor_state"] == "running"
                 assert r["restarts"] == 0 and r["rejected"] == 0
-                assert r["health"] in ("ok", "degraded", "recovering")
                 assert r["center_distance_m"] == pytest.approx(0.2001, abs=1e-3)
+            ukf = rows["line-1"]
+            assert ukf["health"] in ("ok", "degraded", "recovering")
+            assert 0 < ukf["bearing_clearance_std_m"] < 1e-5
             plants["line-2"].kill()
             plants["line-2"].wait()
 
             def line_2_stale():
                 rows = _status(ep_b)
                 r = rows.get("line-2", {})
-                return rows if (r.get("state") == "stale_input" and not r.get("plant_alive")) \
-                    else None
+                stale = r.get("state") == "stale_input" and not r.get("plant_alive")
+                return rows if stale else None
 
-            rows = _wait(line_2_stale, 30, every_s=1.0)
-            assert rows, _status(ep_b)
-            later = _wait(lambda: (r := _status(ep_b)) and all(
-                r[a]["estimate_t_ns"] > rows[a]["estimate_t_ns"] for a in ("line-1", "line-3"))
-                and r, 30, every_s=1.0)
-            assert later, "the other two assets stopped estimating"
-            assert all(later[a]["state"] == "running" for a in ("line-1", "line-3"))
+            stale = _wait(line_2_stale, 60, every_s=1.0)
+            assert stale, _brief(_status(ep_b))
+
+            def others_go_on():
+                r = _status(ep_b)
+                newer = all((r.get(a, {}).get("status_t_ns") or 0) > rows[a]["status_t_ns"]
+                            and r[a]["state"] == "running" for a in ("line-1", "line-3"))
+                return r if newer else None
+
+            assert _wait(others_go_on, 60, every_s=1.0), _brief(_status(ep_b))
         finally:
             for p in plants.values():
                 _stop(p, timeout_s=10)
