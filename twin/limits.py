@@ -20,6 +20,8 @@ MAX_BACKLASH_M = 1e-3
 """Largest half backlash and static transmission error amplitude."""
 MAX_ECCENTRICITY_M = 0.01
 """Largest offset of a gear's centre of mass."""
+MAX_TEETH = 1000
+"""Most teeth on a gear (the stiffness tables and the contact search assume far fewer)."""
 MAX_PARAMETER_FILE_BYTES = 1 << 20
 """Largest parameter file read (1 MiB; a full set is about 4 kB)."""
 MAX_PARAMETER_FILE_DEPTH = 8

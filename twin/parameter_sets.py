@@ -137,8 +137,9 @@ def load_parameters(name_or_path: str) -> SystemParams:
                              f"{limits.MAX_PARAMETER_FILE_BYTES} bytes")
     try:
         data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ParameterError(f"parameter file {name_or_path!r} is not valid JSON: {exc}") from None
+    except ValueError as exc:  # not UTF-8, not JSON, or an integer beyond Python's digit limit
+        raise ParameterError(f"parameter file {name_or_path!r} is not valid JSON: "
+                             f"{str(exc)[:200]}") from None
     except RecursionError:
         data = None
         depth = limits.MAX_PARAMETER_FILE_DEPTH + 1

@@ -20,23 +20,41 @@ class ParameterError(ValueError):
     """An invalid parameter: the message names the parameter and its allowed range."""
 
 
+def _show(value: object) -> str:
+    """A value for an error message: short, and never a traceback of its own."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return "an integer of more than 30 digits"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _names(names: list[str]) -> str:
+    """Up to five names for an error message, each shortened."""
+    shown = ", ".join(_show(n) for n in names[:5])
+    return shown + (f", ... ({len(names)} in all)" if len(names) > 5 else "")
+
+
 def _check(name: str, value: float, lo: float | None = None, hi: float | None = None,
            lo_open: bool = True, hi_open: bool = True) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
+        raise ParameterError(f"{name} must be a number, got {_show(value)}")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an int beyond any float
+        finite = False
+    if not finite:
+        raise ParameterError(f"{name} must be a finite number, got {_show(value)}")
     if lo is not None and (value <= lo if lo_open else value < lo):
         bound = "(" if lo_open else "["
         upper = hi if hi is not None else "inf"
         raise ParameterError(
-            f"{name} = {value!r} is out of range: allowed {bound}{lo}, {upper}"
+            f"{name} = {_show(value)} is out of range: allowed {bound}{lo}, {upper}"
             f"{')' if hi_open else ']'}"
         )
     if hi is not None and (value >= hi if hi_open else value > hi):
         bound = ")" if hi_open else "]"
         raise ParameterError(
-            f"{name} = {value!r} is out of range: allowed {'(' if lo_open else '['}"
+            f"{name} = {_show(value)} is out of range: allowed {'(' if lo_open else '['}"
             f"{lo if lo is not None else '-inf'}, {hi}{bound}"
         )
 
@@ -113,7 +131,11 @@ class GearPair:
         for name in ("teeth_pinion", "teeth_gear"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int):
-                raise ParameterError(f"{name} must be an integer, got {v!r}")
+                raise ParameterError(f"{name} must be an integer, got {_show(v)}")
+            if not 0 < v <= limits.MAX_TEETH:
+                raise ParameterError(f"{name} = {_show(v)} is out of range: allowed (0, "
+                                     f"{limits.MAX_TEETH}]")
+        _check("addendum_coef", self.addendum_coef, 0.0, 2.0, hi_open=False)
         a0 = self.pressure_angle0_rad
         _check("pressure_angle0_rad", a0, math.radians(10.0), math.radians(35.0), False, False)
         z_min = 2.0 * self.addendum_coef / math.sin(a0) ** 2
@@ -143,7 +165,7 @@ class GearPair:
             _check(name, getattr(self, name), 0.0, limits.MAX_ECCENTRICITY_M, lo_open=False)
         if self.mesh_deflection_form not in MESH_DEFLECTION_FORMS:
             raise ParameterError(
-                f"mesh_deflection_form = {self.mesh_deflection_form!r} is out of range: "
+                f"mesh_deflection_form = {_show(self.mesh_deflection_form)} is out of range: "
                 f"allowed {MESH_DEFLECTION_FORMS}"
             )
         r_f = self.root_radius_m("pinion"), self.root_radius_m("gear")
@@ -220,9 +242,10 @@ class BallBearing:
 
     def __post_init__(self) -> None:
         if isinstance(self.n_balls, bool) or not isinstance(self.n_balls, int):
-            raise ParameterError(f"n_balls must be an integer, got {self.n_balls!r}")
+            raise ParameterError(f"n_balls must be an integer, got {_show(self.n_balls)}")
         if not 3 <= self.n_balls <= 64:
-            raise ParameterError(f"n_balls = {self.n_balls} is out of range: allowed [3, 64]")
+            raise ParameterError(f"n_balls = {_show(self.n_balls)} is out of range: allowed "
+                                 "[3, 64]")
         _check("inner_radius_m", self.inner_radius_m, 0.0)
         _check("outer_radius_m", self.outer_radius_m, self.inner_radius_m)
         _check("width_m", self.width_m, 0.0)
@@ -509,10 +532,10 @@ class SystemParams:
             raise ParameterError("a parameter file must hold a JSON object of groups, got "
                                  f"{type(data).__name__}")
         kinds = cls._groups()
-        unknown = sorted(str(k) for k in data
+        unknown = sorted(k for k in data
                          if k not in kinds and k != "name" and k not in _RETIRED_GROUPS)
         if unknown:
-            raise ParameterError(f"unknown parameter groups {unknown}: allowed "
+            raise ParameterError(f"unknown parameter groups [{_names(unknown)}]: allowed "
                                  f"{sorted(kinds)} (and name)")
         name = data.get("name", "custom")
         if not isinstance(name, str):
@@ -526,9 +549,10 @@ class SystemParams:
                 raise ParameterError(f"parameter group {key!r} must be a JSON object, got "
                                      f"{'null' if group is None else type(group).__name__}")
             known = {f.name for f in dataclasses.fields(kind)}
-            unknown_names = set(map(str, group)) - known
+            unknown_names = set(group) - known
             if unknown_names:
-                raise ParameterError(f"unknown parameters in {key}: {sorted(unknown_names)}")
+                raise ParameterError(f"unknown parameters in {key}: "
+                                     f"[{_names(sorted(unknown_names))}]")
             try:
                 kwargs[key] = kind(**group)
             except TypeError as exc:  # e.g. a value a comparison cannot take

@@ -1,5 +1,6 @@
 """Parameter sets: the paper's tables as printed, and clear errors for invalid values."""
 
+import dataclasses
 import json
 import math
 
@@ -96,6 +97,10 @@ def test_numerics_are_not_part_of_a_parameter_set(tmp_path):
     ("[" * 100000 + "]" * 100000, "nested deeper than"),
     ('{"gears": {"mesh_deflection_form": []}}', "mesh_deflection_form"),
     ("\xff\xfe", "not valid JSON"),
+    ('{"bearing": {"clearance_m": 1' + "0" * 400 + '}}', "clearance_m must be a finite number"),
+    ('{"gears": {"teeth_gear": 1' + "0" * 400 + '}}', "teeth_gear = an integer of more than"),
+    ('{"gears": {"teeth_gear": 1' + "0" * 5000 + '}}', "not valid JSON"),
+    ('{"gears": {"addendum_coef": 1e308}}', "addendum_coef"),
 ])
 def test_malformed_parameter_files_give_one_line_errors(tmp_path, content, message):
     path = tmp_path / "p.json"
@@ -144,3 +149,39 @@ def test_drive_defaults_are_the_parameter_sets_operating_point():
     assert Drive() == Drive.from_params(song2025())
     with pytest.raises(ParameterError, match="input_torque_amplitude_Nm"):
         Drive(input_torque_amplitude_Nm=-1.0)
+
+
+def _json_values():
+    from hypothesis import strategies as st
+
+    scalars = (st.none() | st.booleans() | st.integers(min_value=-(10**400), max_value=10**400)
+               | st.floats(allow_nan=False) | st.text(max_size=80))
+    return st.recursive(scalars, lambda c: st.lists(c, max_size=3)
+                        | st.dictionaries(st.text(max_size=20), c, max_size=3), max_leaves=8)
+
+
+def test_any_json_parameter_file_is_a_set_or_a_one_line_error():
+    """Property: whatever a parameter file holds, from_dict gives a set or a ParameterError
+    of one short line -- never another exception (issue 9, item 7.6)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from twin.params import _GROUPS
+
+    field_names = {g: [f.name for f in dataclasses.fields(k)] for g, k in _GROUPS.items()}
+    group = st.sampled_from(sorted(field_names)).flatmap(
+        lambda g: st.tuples(st.just(g), st.dictionaries(
+            st.sampled_from(field_names[g]) | st.text(max_size=10), _json_values(),
+            max_size=3)))
+    files = (st.dictionaries(st.text(max_size=10), _json_values(), max_size=3)
+             | st.lists(group, max_size=3).map(dict) | _json_values())
+
+    @settings(max_examples=300, deadline=None)
+    @given(files)
+    def check(data):
+        try:
+            SystemParams.from_dict(data)
+        except ParameterError as exc:
+            assert "\n" not in str(exc) and len(str(exc)) < 400
+
+    check()
