@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .limits import MAX_SPEED_RPM, MAX_TORQUE_ABS_NM
-from .params import Loads, ParameterError, SystemParams, check_operating_point
+from .params import Loads, ParameterError, SystemParams, check_number, check_operating_point
 
 RPM_TO_RAD_S = math.pi / 30.0
 __all__ = ["MAX_SPEED_RPM", "RPM_TO_RAD_S", "Drive"]
@@ -58,21 +58,17 @@ class Drive:
     def __post_init__(self) -> None:
         check_operating_point(self)
         if self.to_speed_rpm is not None:
-            v = self.to_speed_rpm
-            ok = isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= MAX_SPEED_RPM
-            if not ok:
-                raise ParameterError(
-                    f"to_speed_rpm = {v!r} is out of range: allowed (0, {MAX_SPEED_RPM}]"
-                )
-        if self.to_speed_rpm is not None and not (0.0 <= self.ramp_start_s < self.ramp_end_s):
-            raise ParameterError(
-                "a run-up needs 0 <= ramp_start_s < ramp_end_s, got "
-                f"{self.ramp_start_s!r}, {self.ramp_end_s!r}"
-            )
-        for t, dT in self.load_steps:
-            if not (math.isfinite(t) and t >= 0.0 and math.isfinite(dT)
-                    and abs(dT) < MAX_TORQUE_ABS_NM):
-                raise ParameterError(f"load step ({t!r}, {dT!r}) is out of range")
+            check_number("to_speed_rpm", self.to_speed_rpm, 0.0, MAX_SPEED_RPM, hi_open=False)
+            check_number("ramp_start_s", self.ramp_start_s, 0.0, lo_open=False)
+            check_number("ramp_end_s", self.ramp_end_s, self.ramp_start_s)
+        check_number("gear_ratio", self.gear_ratio, 0.0)
+        if not isinstance(self.load_steps, (tuple, list)):
+            raise ParameterError("load_steps must be a sequence of (time_s, torque_Nm) pairs")
+        for step in self.load_steps:
+            if not (isinstance(step, (tuple, list)) and len(step) == 2):
+                raise ParameterError(f"a load step must be (time_s, torque_Nm), got {step!r}"[:200])
+            check_number("load step time_s", step[0], 0.0, lo_open=False)
+            check_number("load step torque_Nm", step[1], -MAX_TORQUE_ABS_NM, MAX_TORQUE_ABS_NM)
 
     @classmethod
     def from_params(cls, params: SystemParams, speed_rpm: float | None = None,

@@ -34,8 +34,9 @@ def _names(names: list[str]) -> str:
     return shown + (f", ... ({len(names)} in all)" if len(names) > 5 else "")
 
 
-def _check(name: str, value: float, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = True, hi_open: bool = True) -> None:
+def check_number(name: str, value: float, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = True, hi_open: bool = True) -> None:
+    """Raise a one-line ParameterError unless ``value`` is a finite number in the range."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"{name} must be a number, got {_show(value)}")
     try:
@@ -58,6 +59,8 @@ def _check(name: str, value: float, lo: float | None = None, hi: float | None = 
             f"{lo if lo is not None else '-inf'}, {hi}{bound}"
         )
 
+
+_check = check_number
 
 MeshDeflectionForm = Literal["mid_backlash", "eq25_as_printed"]
 MESH_DEFLECTION_FORMS: tuple[str, ...] = get_args(MeshDeflectionForm)

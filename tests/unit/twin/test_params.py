@@ -185,3 +185,17 @@ def test_any_json_parameter_file_is_a_set_or_a_one_line_error():
             assert "\n" not in str(exc) and len(str(exc)) < 400
 
     check()
+
+
+@pytest.mark.parametrize("changes", [
+    {"speed_rpm": 10**400}, {"speed_rpm": float("nan")}, {"to_speed_rpm": "fast"},
+    {"to_speed_rpm": 2000.0, "ramp_start_s": 1.0, "ramp_end_s": 0.5},
+    {"load_steps": 3}, {"load_steps": ((1.0,),)}, {"load_steps": ((0.1, 10**400),)},
+    {"load_steps": ((-1.0, 10.0),)}, {"gear_ratio": 0.0}, {"load_torque_mean_Nm": None},
+])
+def test_a_bad_drive_is_a_one_line_parameter_error(changes):
+    from twin.drives import Drive
+
+    with pytest.raises(ParameterError) as info:
+        Drive(**changes)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 300
