@@ -19,8 +19,7 @@ import numpy as np
 from numba import njit
 
 from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
-from .layout import FLANK_BACK, FLANK_DRIVE, FLANK_NONE
-from .model import (
+from .layout import (
     A_FLANK,
     A_JLO,
     A_NPAIRS,
@@ -32,7 +31,9 @@ from .model import (
     A_ROUT,
     A_VIN,
     A_VOUT,
-    AUTO_FLANK,
+    FLANK_BACK,
+    FLANK_DRIVE,
+    FLANK_NONE,
     N_AUX,
     N_STATE,
     NSEG,
@@ -41,9 +42,9 @@ from .model import (
     SEG_W0,
     SEG_W1,
     ZP,
-    contact_set,
-    rhs,
 )
+from .model import rhs
+from .rhs_kernels import AUTO_FLANK, contact_set
 
 
 @njit(cache=True, inline="always", error_model="numpy")
