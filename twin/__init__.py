@@ -3,7 +3,7 @@
 The notebook surface is lazy, so that ``import twin`` (and ``twin.signals``) stays cheap: the
 compiled model, numba and scipy load on the first use of one of these names.
 
-- :func:`simulate` -- a drive through the model, as a :class:`twin.api.Result`;
+- :func:`simulate` -- a drive through the model, as a :class:`SimulationResult`;
 - :func:`song2025` -- the paper's parameter set; :class:`Drive` -- the operating conditions;
 - :func:`replay` -- the virtual sensor over a recorded MCAP file;
 - :class:`VirtualSensor` -- the UKF virtual sensor itself.
@@ -23,7 +23,8 @@ __version__ = "0.1.0"
 _LAZY = {
     "simulate": ("twin.api", "simulate"),
     "replay": ("twin.api", "replay"),
-    "Result": ("twin.api", "Result"),
+    "ReplayResult": ("twin.api", "ReplayResult"),
+    "SimulationResult": ("twin.simulation", "SimulationResult"),
     "song2025": ("twin.parameter_sets", "song2025"),
     "Drive": ("twin.drives", "Drive"),
     "SystemParams": ("twin.params", "SystemParams"),

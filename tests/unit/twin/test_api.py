@@ -47,6 +47,8 @@ def test_the_public_names_are_lazy_and_documented():
         doc = fn.__doc__
         assert all(h in doc for h in ("Parameters" if fn is not twin.song2025 else "Returns",
                                       "Returns", "Examples")), fn.__name__
+    for name in twin.__all__:  # every advertised name resolves
+        assert getattr(twin, name) is not None
     with pytest.raises(AttributeError, match="no attribute 'simulat'"):
         twin.simulat  # noqa: B018
 
