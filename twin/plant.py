@@ -59,7 +59,8 @@ from .model import (
     build_model,
 )
 from .params import SystemParams
-from .sensors import Accelerometer, exact_period_ns
+from .sensor_chain import SensorChain, housing_forces
+from .sensors import Accelerometer, SensorModel, exact_period_ns
 from .signals import SpeedSample, TorqueSample, TruthState
 from .simulation import segment_table, static_equilibrium
 
@@ -97,7 +98,7 @@ class Plant:
                  truth_rate_hz: float = 1000.0, seed: int = 0, max_step_s: float = 5e-6,
                  model_kind: str = "dynamic", t0_ns: int = 0, settle_s: float = 0.5,
                  speed_noise_rms_rpm: float = 0.0, torque_noise_rms_Nm: float = 0.0,
-                 chunk_s: float = 0.1,
+                 chunk_s: float = 0.1, sensor_model: SensorModel | None = None,
                  observer: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
                  | None = None) -> None:
         if not isinstance(true_params, SystemParams):
@@ -113,14 +114,27 @@ class Plant:
                                                  0.0, 1000.0)
         self.torque_noise_rms_Nm = _check_number("torque_noise_rms_Nm", torque_noise_rms_Nm,
                                                  0.0, 1e4)
+        if sensor_model is None:
+            sensor_model = SensorModel()
+        if not isinstance(sensor_model, SensorModel):
+            raise TypeError(f"sensor_model must be a SensorModel, got "
+                            f"{type(sensor_model).__name__}")
+        self.sensor_model = sensor_model
         seeds = np.random.SeedSequence(int(seed)).spawn(3)  # one stream per sensor
         # blocks cover (t, t + block] so that each ends on the speed, torque and truth grid: the
         # twin's estimate at a block's last row can be scored against the truth at that instant
         probe = Accelerometer(accel_rate_hz, accel_noise_rms_m_per_s2, block_s, seeds[0], t0_ns)
         self.period_ns = probe.period_ns
         self.t0_ns = probe.t0_ns
-        self.accelerometer = Accelerometer(accel_rate_hz, accel_noise_rms_m_per_s2, block_s,
-                                           seeds[0], self.t0_ns + self.period_ns)
+        self.accelerometer = Accelerometer(
+            accel_rate_hz, accel_noise_rms_m_per_s2, block_s, seeds[0],
+            self.t0_ns + self.period_ns, adc_lsb_m_per_s2=sensor_model.adc_lsb_m_per_s2,
+            adc_range_m_per_s2=sensor_model.adc_range_m_per_s2)
+        # the sensor's filter, delay and housing run on a grid of about one RK4 step; the
+        # ideal sensor keeps one segment per sample, so its plant is the plant it always was
+        self.fine_steps = (max(2, math.ceil(probe.period_ns * 1e-9 / self.max_step_s - 1e-9))
+                           if sensor_model.needs_fine_grid else 1)
+        self.sensor_chain = SensorChain(sensor_model, probe.rate_hz, self.fine_steps)
         self._rng_speed = np.random.default_rng(seeds[1])
         self._rng_torque = np.random.default_rng(seeds[2])
         self.drive_every = self._stride(drive_rate_hz, "drive_rate_hz")
@@ -191,16 +205,33 @@ class Plant:
         done = 0
         while done < n_settle:
             n = min(self._chunk, n_settle - done)
-            segs, phi = segment_table(drive, (done - n_settle) * self._dt_s, n, self._dt_s, phi)
-            oa, os_, oc = self._run(y, segs, done - n_settle + n)
+            oa, os_, oc, inputs, phi = self._advance(y, (done - n_settle) * self._dt_s, n, phi,
+                                                     done - n_settle + n)
             done += n
             if progress is not None:
                 progress(done / n_settle)
         self._y, self._phi, self._k_int = y, phi, 0
         # the last settling segment ends at data time 0: its outputs are sample 0
-        self._emit_outputs(0, oa[-1:], oc[-1:],
-                           np.column_stack([segs[-1:, [SEG_W1, SEG_TIN1, SEG_TL1]], [phi]]))
-        self._observe(0, os_[-1:], oa[-1:], np.array([phi]))
+        self._emit_outputs(0, oa[-1:], oc[-1:], inputs[-1:])
+        self._observe(0, os_[-1:], oa[-1:], inputs[-1:, 3])
+
+    def _advance(self, y: np.ndarray, t_start_s: float, n: int, phi0: float, k_last: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """Integrate n samples from ``t_start_s`` (``y`` in place) on the fine grid and pass
+        them through the sensor chain. Returns, at the n sample instants: the derived outputs,
+        the states, the sensor's analogue outputs, the inputs (speed rad/s, T_1, T_2, angle)
+        and the angle at the end."""
+        m = self.fine_steps
+        segs, phi_end = segment_table(self.drive, t_start_s, n * m, self._dt_s / m, phi0)
+        oa, os_, oc = self._run(y, segs, k_last)
+        phi = np.append(segs[1:, SEG_PHI0], phi_end)  # angles at the segments' ends
+        if self.sensor_chain.uses_housing:
+            oc = housing_forces(self.model, os_, phi, self.clearance_m)
+        acc = self.sensor_chain.process(oc)
+        if m > 1:
+            oa, os_, segs, phi = oa[m - 1::m], os_[m - 1::m], segs[m - 1::m], phi[m - 1::m]
+        inputs = np.column_stack([segs[:, [SEG_W1, SEG_TIN1, SEG_TL1]], phi])
+        return oa, os_, acc, inputs, phi_end
 
     def _run(self, y: np.ndarray, segs: np.ndarray, k_last: int
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -218,16 +249,13 @@ class Plant:
     def _integrate_to(self, k_hi: int) -> None:
         """Integrate samples k_int+1 .. k_hi and queue what they produce."""
         k0 = self._k_int
-        n = k_hi - k0
-        segs, phi_end = segment_table(self.drive, k0 * self._dt_s, n, self._dt_s, self._phi)
-        oa, os_, oc = self._run(self._y, segs, k_hi)
+        oa, os_, oc, inputs, phi_end = self._advance(self._y, k0 * self._dt_s, k_hi - k0,
+                                                     self._phi, k_hi)
         self._phi = phi_end
         self._k_int = k_hi
-        phi = np.append(segs[1:, SEG_PHI0], phi_end)  # angles at the segments' ends
-        self._emit_outputs(k0 + 1, oa, oc,
-                           np.column_stack([segs[:, [SEG_W1, SEG_TIN1, SEG_TL1]], phi]))
+        self._emit_outputs(k0 + 1, oa, oc, inputs)
         if self.observer is not None:
-            self._observe(k0 + 1, os_, oa, phi)
+            self._observe(k0 + 1, os_, oa, inputs[:, 3])
 
     def _observe(self, k_first: int, state: np.ndarray, aux: np.ndarray,
                  phi: np.ndarray) -> None:

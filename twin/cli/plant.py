@@ -20,6 +20,7 @@ from . import CliError
 from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
 from .live import StopFlag, add_zenoh_args, open_session, zenoh_config
+from .sensor_args import add_sensor_model_args, sensor_model_from_args
 
 PROFILES = ("constant", "runup", "steps")
 
@@ -55,6 +56,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-truth", action="store_true", help="do not publish truth/state")
     p.add_argument("--wait-s", type=non_negative_float, default=30.0,
                    help="wait this long for a twin to subscribe before sending (default 30)")
+    add_sensor_model_args(p)
     add_zenoh_args(p, "plant")
 
 
@@ -72,7 +74,10 @@ def _simulated(args: argparse.Namespace) -> tuple[Iterator[object], str]:
         raise CliError(str(exc)) from None
     params = true_parameters(ns)
     drive = build_drive(ns, params)
-    plant = Plant(params, drive, seed=args.seed)
+    try:
+        plant = Plant(params, drive, seed=args.seed, sensor_model=sensor_model_from_args(args))
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     what = (f"simulated plant, {ns.profile} {args.speed_rpm:g} rpm, {args.duration_s:g} s, "
             f"true clearance {params.bearing.clearance_m * 1e6:g} um")
     return plant.samples(args.duration_s), what

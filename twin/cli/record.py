@@ -15,6 +15,13 @@ Profiles (drive time t from 0 to the duration T):
 Any profile takes extra ``--load-step T_S:DT_NM`` (repeatable). Step times are rounded to the
 drive's 1 ms sample grid.
 
+Sensor model (:class:`twin.sensors.SensorModel`, all ideal by default): ``--accel-gain``,
+``--accel-bias``, ``--accel-misalignment-deg``, ``--accel-delay-us``, ``--accel-lowpass-hz``
+(``--accel-lowpass-order``), ``--accel-adc-lsb``, ``--accel-adc-range``, ``--accel-housing``,
+or a whole model from ``--sensor-model FILE.json`` (the flags override its fields). A
+non-ideal model is noted in the metadata (``sensor_model``, JSON) and attached as
+``sensor_model.json``; an ideal one leaves the file exactly as before.
+
 Determinism: the same arguments give the same file byte for byte. Nothing in it depends on
 the wall clock or the output path: attachments carry creation time 0 and chunks are closed by
 size only (no timed flush), so a killed ``record`` loses at most its last 128 KiB chunk.
@@ -25,6 +32,7 @@ Accelerometer blocks are logged at their first sample time (``log_time`` = ``t0_
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -43,6 +51,7 @@ from twin.signals import AccelBlock
 from . import CliError
 from .common import Progress, add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
+from .sensor_args import SENSOR_FLAGS, add_sensor_model_args, sensor_model_from_args
 from .views import VIEW_RATE_HZ, GearFrame, log_gear_frames
 
 PROFILES = ("constant", "runup", "steps")
@@ -144,6 +153,7 @@ def add_parser(sub) -> None:
                    help="the plant's largest RK4 step (default 5 us)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
+    add_sensor_model_args(p)
 
 
 def build_drive(args: argparse.Namespace, params) -> Drive:
@@ -197,7 +207,12 @@ def recording_arguments(args: argparse.Namespace) -> dict:
     keep = ("profile", "speed_rpm", "to_speed_rpm", "duration_s", "bearing_clearance_um",
             "seed", "parameters", "settings", "accel_noise_rms", "accel_rate_hz", "load_steps",
             "steady_torque", "settle_s", "max_step_us")
-    return {k: getattr(args, k) for k in keep}
+    out = {k: getattr(args, k) for k in keep}
+    for k in SENSOR_FLAGS:  # only when given: an ideal sensor's file stays as it was
+        value = getattr(args, k, None)
+        if value is not None:
+            out[k] = dataclasses.asdict(value) if k == "accel_housing" else value
+    return out
 
 
 class _GearView:
@@ -238,9 +253,14 @@ def run(args: argparse.Namespace) -> int:
 
     from bridges.mcap_io import McapWriter, install_signal_handlers, uninstall_signal_handlers
 
-    plant = Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
-                  accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
-                  max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s)
+    sensor = sensor_model_from_args(args)
+    try:
+        plant = Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
+                      accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
+                      max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s,
+                      sensor_model=sensor)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     view = _GearView(plant)
     progress = Progress("twin record", enabled=args.progress)
     if args.rrd:
@@ -264,6 +284,9 @@ def run(args: argparse.Namespace) -> int:
         "settle_s": repr(plant.settle_s),
         "parameter_set": params.name,
     }
+    if not sensor.is_ideal:
+        metadata["sensor_model"] = json.dumps(sensor.to_dict(), sort_keys=True)
+        metadata["sensor_fine_steps_per_sample"] = str(plant.fine_steps)
     drive_json = json.dumps({
         "speed_rpm": drive.speed_rpm, "to_speed_rpm": drive.to_speed_rpm,
         "ramp_start_s": drive.ramp_start_s, "ramp_end_s": drive.ramp_end_s,
@@ -289,6 +312,10 @@ def run(args: argparse.Namespace) -> int:
             # creation time 0: nothing in the file depends on when it was written
             writer.add_attachment("true_parameters.json", params.to_json(), create_time_ns=0)
             writer.add_attachment("drive.json", drive_json, create_time_ns=0)
+            if not sensor.is_ideal:
+                writer.add_attachment("sensor_model.json",
+                                      json.dumps(sensor.to_dict(), indent=2, sort_keys=True),
+                                      create_time_ns=0)
             for sample in stream:
                 if isinstance(sample, AccelBlock):
                     writer.write(sample, publish_time_ns=sample.t_end_ns)
@@ -314,7 +341,9 @@ def run(args: argparse.Namespace) -> int:
     parts = ", ".join(f"{n} {k}" for k, n in counts.items())
     print(f"twin record: wrote {args.out} ({size} bytes): {args.profile}, "
           f"{args.duration_s:g} s, true bearing clearance "
-          f"{params.bearing.clearance_m * 1e6:g} um, seed {args.seed}; {parts}")
+          f"{params.bearing.clearance_m * 1e6:g} um, seed {args.seed}; {parts}"
+          + ("" if sensor.is_ideal else
+             f"; non-ideal sensor model, {plant.accelerometer.clipped} readings clipped"))
     if args.rrd:
         print(f"twin record: wrote {args.rrd} ({os.path.getsize(args.rrd)} bytes)")
     return 0
