@@ -300,9 +300,12 @@ def greedy_set(fim: np.ndarray, tol: np.ndarray, start: list[int], candidates: l
     return chosen
 
 
-def analyse_fim(fim: np.ndarray) -> dict:
-    """Bounds, verdict-free: full and conditional CRB, correlations, scaled eigen-analysis."""
+def analyse_fim(fim: np.ndarray, idx: np.ndarray | None = None) -> dict:
+    """Bounds, verdict-free: full and conditional CRB, correlations, scaled eigen-analysis
+    (``idx``: which of PARAMETERS the rows of ``fim`` are; default all)."""
     tol = np.array([p.tolerance for p in PARAMETERS])
+    if idx is not None:
+        tol = tol[idx]
     cov = _covariance(fim, tol)
     crb_all = np.sqrt(np.maximum(np.diag(cov), 0.0))
     diag = np.diag(fim)

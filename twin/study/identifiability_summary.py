@@ -56,8 +56,8 @@ def judge(fim: np.ndarray, jac: np.ndarray | None, disagreement: np.ndarray,
           nominal: dict) -> dict:
     """Bounds, verdicts, the clearance-K_b confounding, eigenvectors and recommendations."""
     tol = np.array([p.tolerance for p in PARAMETERS])
-    a = analyse_fim(fim)
     fd_ok = disagreement < FD_TOLERANCE
+    a = _analyse_reliable(fim, fd_ok)
     out: dict = {"crb": {}, "identifiable": {}, "verdict": {}, "fd_disagreement": {}}
     for i, name in enumerate(NAMES):
         out["crb"][name] = {"all_free": _in_unit(a["crb_all"][i], i, nominal),
@@ -90,6 +90,26 @@ def judge(fim: np.ndarray, jac: np.ndarray | None, disagreement: np.ndarray,
                                     for i in np.argsort(-np.abs(a["eig_vectors"][:, j]))[:4]}}
                     for j in order]
     return out
+
+
+def _analyse_reliable(fim: np.ndarray, fd_ok: np.ndarray) -> dict:
+    """analyse_fim over the parameters with reliable sensitivities only (an unreliable
+    column would lend the others information that is not there); the rest get inf/NaN."""
+    idx = np.nonzero(fd_ok)[0]
+    n = fim.shape[0]
+    full = {"crb_all": np.full(n, np.inf), "crb_alone": np.full(n, np.inf),
+            "correlation": np.full((n, n), np.nan), "eig_bound": np.array([]),
+            "eig_vectors": np.zeros((n, 0))}
+    if idx.size == 0:
+        return full
+    sub = analyse_fim(fim[np.ix_(idx, idx)], idx)
+    full["crb_all"][idx] = sub["crb_all"]
+    full["crb_alone"][idx] = sub["crb_alone"]
+    full["correlation"][np.ix_(idx, idx)] = sub["correlation"]
+    full["eig_bound"] = sub["eig_bound"]
+    full["eig_vectors"] = np.zeros((n, idx.size))
+    full["eig_vectors"][idx] = sub["eig_vectors"]
+    return full
 
 
 def _confounding(fim: np.ndarray, jac: np.ndarray | None, a: dict, augment: list[int],
