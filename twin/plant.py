@@ -7,7 +7,11 @@ twin's 25 us), and publishes what a test rig would: the driving-gear speed and b
 is a simulation, the true meshing quantities (centre distance Eq. 1, pressure angle Eq. 3,
 contact ratio Eq. 11, half backlash Eq. 27, DTE Eq. 25, mesh stiffness Eq. 13) for scoring an
 estimator. An estimator tested on it is therefore not fed its own numbers: other parameters,
-another step, its own noise.
+another step, its own noise, and, with a :class:`~twin.sensors.SensorModel`, sensors that are
+not ideal (gain, bias, misalignment, delay, anti-alias filter, ADC, housing mounting; the
+continuous-time ones on a fine grid of ``fine_steps`` segments per sample,
+:mod:`twin.sensor_chain`). The ideal model (the default) leaves the plant bit for bit as it
+was, random draws included.
 
 Clock. Data time starts at ``t0_ns``; drive time (the :class:`~twin.drives.Drive`'s seconds)
 is 0 there. Before it, ``settle_s`` of start-up from the static equilibrium under the mean
