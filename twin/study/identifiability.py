@@ -15,8 +15,11 @@ is in relative terms and well scaled), the value itself for those that can be 0 
 sigma per channel and sample the Fisher information is F = J^T J / sigma^2 and the Cramer-Rao
 bound of theta_i is sqrt((F^-1)_ii) (all parameters free) or 1 / sqrt(F_ii) (the others
 known). A parameter is called identifiable when its bound is below its tolerance (10 % for a
-log-parameter, a stated absolute value otherwise) and its sensitivity agrees with a second
-step size to 10 % (chaotic or non-smooth responses fail that test).
+log-parameter, a stated absolute value otherwise) and its sensitivity agrees with a second,
+smaller step to 10 % (a chaotic response fails that test: its sensitivities grow without
+bound over the window). A third, wide step (1 %, or 10x the step) shows whether the response
+stays smooth on the scale of real parameter errors: a tooth impact that appears or vanishes
+within it makes the local bound hold only for smaller errors.
 
 The bias of a fit of the set S when a nuisance parameter k is fixed wrong by dk is
 d theta_S = -(J_S^T J_S)^-1 J_S^T J_k dk (linearised least squares).
@@ -58,9 +61,11 @@ class Parameter:
     """Report values in ``unit``: SI value x this."""
     tolerance: float
     """Identifiable when the bound is below this (relative if log, SI otherwise)."""
-    step: float = 1e-3
+    step: float = 1e-4
     """Finite-difference step in the coordinate (relative if log, SI otherwise)."""
     one_sided: bool = False
+    wide_step: float = 1e-2
+    """The step of the smoothness check on the scale of real errors."""
 
 
 PHYSICAL = (
@@ -76,11 +81,11 @@ PHYSICAL = (
     Parameter("ste_amplitude", "STE amplitude e_a", "gears.ste_amplitude_m", True, "%", 100.0,
               0.1),
     Parameter("eccentricity_pinion", "pinion mass eccentricity",
-              "gears.mass_eccentricity_pinion_m", False, "um", 1e6, 2e-6, 1e-6, True),
+              "gears.mass_eccentricity_pinion_m", False, "um", 1e6, 2e-6, 1e-7, True, 1e-6),
     Parameter("eccentricity_gear", "gear mass eccentricity", "gears.mass_eccentricity_gear_m",
-              False, "um", 1e6, 2e-6, 1e-6, True),
+              False, "um", 1e6, 2e-6, 1e-7, True, 1e-6),
     Parameter("gravity_direction", "gravity direction", "loads.gravity_direction_deg", False,
-              "deg", 1.0, 5.0, 1.0),
+              "deg", 1.0, 5.0, 0.1, False, 1.0),
 )
 SENSOR = tuple(Parameter(f"gain_{c}", f"gain of {c}", None, True, "%", 100.0, 0.1)
                for c in CHANNELS) + (
@@ -136,7 +141,7 @@ class StudySettings:
     sample_rate_hz: float = 10000.0
     noise_rms_m_per_s2: float = 0.1
     """The plant's default accelerometer noise."""
-    second_step_factor: float = 2.0
+    second_step_factor: float = 0.3
     """Sensitivities are recomputed with the steps x this, as a check."""
 
 
@@ -151,6 +156,15 @@ class ConditionResult:
     """(n x 4, P) sensitivities in the study's coordinates."""
     jacobian_check: np.ndarray
     """The same with the second step size (sensor columns copied: exact)."""
+    jacobian_wide: np.ndarray
+    """The same with the wide steps."""
+
+    @property
+    def wide_disagreement(self) -> np.ndarray:
+        """|J - J_wide| / |J| per parameter: 0 for a response linear over real errors."""
+        num = np.linalg.norm(self.jacobian - self.jacobian_wide, axis=0)
+        den = np.linalg.norm(self.jacobian, axis=0)
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.inf)
 
     @property
     def step_disagreement(self) -> np.ndarray:
@@ -234,17 +248,18 @@ def run_condition(params: SystemParams, cond: Condition, settings: StudySettings
     jerk = np.empty_like(acc)
     jerk[:-1] = (fine[4:-1:4][:acc.shape[0] - 1] - fine[2:-2:4][:acc.shape[0] - 1]) / (2 * h)
     jerk[-1] = (fine[-1] - fine[-3]) / (2 * h)  # one-sided at the very end
-    cols, check = [], []
+    cols, check, wide = [], [], []
     for i, p in enumerate(PHYSICAL):
         cols.append(_physical_column(params, p, p.step, drive, window, settings, acc))
         check.append(_physical_column(params, p, p.step * settings.second_step_factor, drive,
                                       window, settings, acc))
+        wide.append(_physical_column(params, p, p.wide_step, drive, window, settings, acc))
         if progress is not None:
             progress((i + 1) / len(PHYSICAL))
     sensor = _sensor_columns(acc, jerk)
     t = settings.settle_s + np.arange(1, acc.shape[0] + 1) / settings.sample_rate_hz
     return ConditionResult(cond, window, t, acc, np.column_stack([*cols, sensor]),
-                           np.column_stack([*check, sensor]))
+                           np.column_stack([*check, sensor]), np.column_stack([*wide, sensor]))
 
 
 def _covariance(fim: np.ndarray, scale: np.ndarray) -> np.ndarray:

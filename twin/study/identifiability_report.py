@@ -75,7 +75,8 @@ def run_identifiability_study(out_dir: str | Path, params: SystemParams, *,
         fim = r.fim(settings.noise_rms_m_per_s2)
         conditions[cond.name] = {"label": cond.label, "window_s": r.window_s,
                                  "n_samples": int(r.acc.shape[0]),
-                                 **judge(fim, r.jacobian, r.step_disagreement, nominal)}
+                                 **judge(fim, r.jacobian, r.step_disagreement, nominal,
+                                         r.wide_disagreement)}
     combos = dict(COMBINATIONS)
     smooth = [n for n, r in results.items()
               if np.max(r.step_disagreement[:len(NAMES)]) < FD_TOLERANCE]
@@ -87,7 +88,8 @@ def run_identifiability_study(out_dir: str | Path, params: SystemParams, *,
         fim = sum(results[m].fim(settings.noise_rms_m_per_s2) for m in members)
         jac = np.vstack([results[m].jacobian for m in members])
         dis = np.max([results[m].step_disagreement for m in members], axis=0)
-        combined[name] = {"members": list(members), **judge(fim, jac, dis, nominal)}
+        wide = np.max([results[m].wide_disagreement for m in members], axis=0)
+        combined[name] = {"members": list(members), **judge(fim, jac, dis, nominal, wide)}
     from .identifiability_figures import write_figures
 
     figures = write_figures(out, results, conditions, settings)
@@ -103,7 +105,11 @@ def run_identifiability_study(out_dir: str | Path, params: SystemParams, *,
         "parameters": _parameters_table(nominal),
         "conditions": conditions,
         "combined": combined,
-        "recommended": {"condition": REFERENCE_CONDITION, **ref["recommended"]},
+        "recommended": {"condition": REFERENCE_CONDITION, **ref["recommended"],
+                        "clearance_bias_um_per_unit_of_carried": {
+                            n: ref["clearance_bias_um"]["with_augmented"].get(n)
+                            for n in ref["recommended"]["carry_as_uncertainty"]
+                            if n != "clearance"}},
         "findings": _findings(conditions, combined),
         "figures": figures,
     }

@@ -7,7 +7,10 @@ Keys (``SUMMARY_KEYS`` says the same, and REPORT.md lists them):
   ``relative_all_free`` (bound / tolerance)}}, ``identifiable`` {parameter: bool},
   ``verdict`` {parameter: "identifiable" | "identifiable_if_others_known" |
   "not_identifiable" | "unreliable"}, ``fd_disagreement`` {parameter: float},
-  ``clearance_vs_hertz`` {...}, ``eigen`` [weakest direction first], ``recommended``
+  ``smooth_over_real_errors`` {parameter: bool} and ``wide_step_disagreement`` (1 % steps),
+  ``clearance_vs_hertz`` {...}, ``clearance_bias_um`` {``clearance_alone``,
+  ``with_augmented``: {parameter: clearance error in um per 1 % (log-parameters) or per 1
+  unit of that parameter fixed wrong}}, ``eigen`` [weakest direction first], ``recommended``
   {``augment``, ``calibrate``, ``carry_as_uncertainty``: [parameter names]}.
 * ``recommended``: the reference condition's lists (what ``twin calibrate`` and the UKF
   augmentation read): ``augment`` (estimate jointly with an unknown clearance),
@@ -34,11 +37,27 @@ SUMMARY_KEYS: dict[str, str] = {
     "parameters": "per parameter: label, SystemParams path (null for sensor ones), "
                   "coordinate (log or linear), nominal value (SI), unit, unit_per_si, "
                   "tolerance (coordinate units) and tolerance_in_unit",
-    "conditions": "per operating condition: label, window_s, n_samples, crb, identifiable, "
-                  "verdict, fd_disagreement, clearance_vs_hertz, eigen, recommended",
+    "conditions": "per operating condition: label, window_s, n_samples; crb {parameter: "
+                  "{all_free, others_known (in the parameter's unit), relative_all_free "
+                  "(bound / tolerance)}}; identifiable {parameter: bool}; verdict {parameter: "
+                  "identifiable | identifiable_if_others_known | not_identifiable | "
+                  "unreliable}; fd_disagreement {parameter: relative change of the "
+                  "sensitivity with the second step}; smooth_over_real_errors {parameter: "
+                  "bool: the sensitivity at a 1 % (or 10x) step is within 10 %} and "
+                  "wide_step_disagreement; clearance_vs_hertz {correlation_pair, "
+                  "correlation_all_free, crb_clearance_um_pair, crb_hertz_pct_pair, "
+                  "crb_clearance_um_hertz_known, clearance_bias_um_per_pct_hertz_alone, "
+                  "clearance_bias_um_per_pct_hertz_with_augmented, "
+                  "augmented_set_for_that_bias}; clearance_bias_um {per, clearance_alone, "
+                  "with_augmented: {parameter: um per 1 % or per unit}}; eigen [{"
+                  "bound_in_tolerances, components: {parameter: weight}}, weakest first]; "
+                  "recommended {augment, calibrate, carry_as_uncertainty}",
     "combined": "the same for sums of Fisher matrices over several conditions",
-    "recommended": "reference condition and its augment / calibrate / carry_as_uncertainty "
-                   "lists of parameter names",
+    "recommended": "condition (the reference, 3500_fluct), augment (estimate with the "
+                   "clearance unknown), calibrate (fit with the clearance known), "
+                   "carry_as_uncertainty (lists of parameter names), "
+                   "clearance_bias_um_per_unit_of_carried {parameter: clearance error in um "
+                   "per 1 % or per unit of it, with the augment set fitted}",
     "findings": "the report's conclusions in numbers",
     "figures": "figure id -> PNG file name",
 }
@@ -53,7 +72,7 @@ def _in_unit(value: float, i: int, nominal: dict) -> float:
 
 
 def judge(fim: np.ndarray, jac: np.ndarray | None, disagreement: np.ndarray,
-          nominal: dict) -> dict:
+          nominal: dict, wide: np.ndarray | None = None) -> dict:
     """Bounds, verdicts, the clearance-K_b confounding, eigenvectors and recommendations."""
     tol = np.array([p.tolerance for p in PARAMETERS])
     fd_ok = disagreement < FD_TOLERANCE
@@ -75,6 +94,10 @@ def judge(fim: np.ndarray, jac: np.ndarray | None, disagreement: np.ndarray,
             verdict = "not_identifiable"
         out["verdict"][name] = verdict
         out["fd_disagreement"][name] = float(disagreement[i])
+    if wide is not None:
+        out["smooth_over_real_errors"] = {n: bool(wide[i] < FD_TOLERANCE)
+                                          for i, n in enumerate(NAMES)}
+        out["wide_step_disagreement"] = {n: float(wide[i]) for i, n in enumerate(NAMES)}
     usable = [i for i in range(len(NAMES)) if fd_ok[i]]
     others = [i for i in usable if i != I_C]
     augment = greedy_set(fim, tol, [I_C], others) if fd_ok[I_C] else []
@@ -84,12 +107,31 @@ def judge(fim: np.ndarray, jac: np.ndarray | None, disagreement: np.ndarray,
                           "calibrate": [NAMES[i] for i in calibrate],
                           "carry_as_uncertainty": rest}
     out["clearance_vs_hertz"] = _confounding(fim, jac, a, augment, nominal)
+    out["clearance_bias_um"] = _clearance_biases(fim, augment, nominal)
     order = np.argsort(-a["eig_bound"])
     out["eigen"] = [{"bound_in_tolerances": float(a["eig_bound"][j]),
                      "components": {NAMES[i]: float(a["eig_vectors"][i, j])
                                     for i in np.argsort(-np.abs(a["eig_vectors"][:, j]))[:4]}}
                     for j in order]
     return out
+
+
+def _clearance_biases(fim: np.ndarray, augment: list[int], nominal: dict) -> dict:
+    """Clearance error (um) per unit error of each other parameter held fixed (per 1 % for a
+    log-parameter, per 1 unit otherwise), with the clearance fitted alone and with the
+    augmented set: -(F_SS^-1 F_Sk)_c dk, the normal equations' answer."""
+    c_um = nominal["clearance"] * 1e6
+    alone, joint = {}, {}
+    for k, p in enumerate(PARAMETERS):
+        if k == I_C:
+            continue
+        dk = np.log(1.01) if p.log else 1.0 / p.unit_per_si
+        alone[p.name] = float(-fim[I_C, k] / fim[I_C, I_C] * dk * c_um)
+        fitted = [i for i in augment if i != k] or [I_C]
+        sol = np.linalg.lstsq(fim[np.ix_(fitted, fitted)], fim[fitted, k], rcond=None)[0]
+        joint[p.name] = float(-sol[fitted.index(I_C)] * dk * c_um)
+    return {"per": "1 % of a log-parameter, 1 unit of the others", "clearance_alone": alone,
+            "with_augmented": joint}
 
 
 def _analyse_reliable(fim: np.ndarray, fd_ok: np.ndarray) -> dict:

@@ -24,7 +24,8 @@ def write_report(path: Path, s: dict, keys: dict[str, str]) -> None:
          f"channel (the plant's default){'; quick mode' if st['quick'] else ''}. "
          f"Run time {s['run_time_s']:.1f} s.", "",
          "Method: central finite differences of the simulated channels a_xp, a_yp, a_xg, a_yg "
-         "(forward for the eccentricities) in log-parameters (relative) or, for "
+         "(forward for the eccentricities; steps 1e-4 in ln p, 0.1 um, 0.1 deg) in "
+         "log-parameters (relative) or, for "
          "eccentricities, gravity direction, sensor turns and delay, in the value itself; "
          "exact derivatives for the sensor gains, turns and delay; Fisher information "
          "F = J^T J / sigma^2; Cramer-Rao bound sqrt((F^-1)_ii) with all parameters free, "
@@ -55,12 +56,19 @@ def write_report(path: Path, s: dict, keys: dict[str, str]) -> None:
     L += ["", _separation_text(cond, comb, f), "",
           "## Verdicts per condition", "",
           "I identifiable with all others free, k only with the others known, - not, "
-          "U unreliable (non-smooth response).", "",
+          "U unreliable (chaotic: the sensitivity depends on the step); * the response is not "
+          "smooth over a 1 % (or 10x) error (a tooth impact comes or goes), so the bound holds "
+          "only for smaller errors.", "",
           "| parameter | " + " | ".join(cond) + " | " + " | ".join(comb) + " |",
           "|---|" + "---|" * (len(cond) + len(comb))]
+    def mark(d: dict, n: str) -> str:
+        rough = d["verdict"][n] != "unreliable" and not d.get(
+            "smooth_over_real_errors", {}).get(n, True)
+        return SHORT[d["verdict"][n]] + ("*" if rough else "")
+
     for n in NAMES:
-        L.append(f"| {n} | " + " | ".join(SHORT[d["verdict"][n]] for d in cond.values())
-                 + " | " + " | ".join(SHORT[d["verdict"][n]] for d in comb.values()) + " |")
+        L.append(f"| {n} | " + " | ".join(mark(d, n) for d in cond.values())
+                 + " | " + " | ".join(mark(d, n) for d in comb.values()) + " |")
     ref = cond[rec["condition"]]
     L += ["", f"## Bounds at the reference condition ({rec['condition']})", "",
           "| parameter | nominal | CRB all free | CRB others known | unit | verdict |",
@@ -74,6 +82,17 @@ def write_report(path: Path, s: dict, keys: dict[str, str]) -> None:
     for e in ref["eigen"][:4] + ref["eigen"][-1:]:
         comp = ", ".join(f"{v:+.2f} {k}" for k, v in e["components"].items())
         L.append(f"- {e['bound_in_tolerances']:.3g}: {comp}")
+    cb = ref["clearance_bias_um"]
+    L += ["", f"Clearance error (um) when one parameter is fixed wrong by 1 % (log-parameters) "
+          f"or by 1 unit (the others), at {rec['condition']}: the clearance fitted alone, and "
+          "with the augmented set fitted. This is what a parameter carried as uncertainty "
+          "adds to the clearance's sigma (times its prior, in those units).", "",
+          "| parameter | unit of error | clearance alone (um) | with the augmented set (um) |",
+          "|---|---|---|---|"]
+    for n in NAMES[1:]:
+        unit = "1 %" if par[n]["coordinate"] == "log" else f"1 {par[n]['unit']}"
+        L.append(f"| {n} | {unit} | {cb['clearance_alone'][n]:+.3g} | "
+                 f"{cb['with_augmented'][n]:+.3g} |")
     L += ["", "## Recommended parameters", "",
           f"At {rec['condition']} (summary.json `recommended`): greedy, best conditioned "
           "first, a parameter joins while every bound of the set stays below its tolerance "
