@@ -59,17 +59,24 @@ def test_sensitivities_do_not_depend_on_the_step(steady):
 
 
 def test_the_jacobian_predicts_a_combined_perturbation(steady):
-    """Linearity: a(theta + d) - a(theta) = J d for a joint change of clearance and K_b."""
+    """Linearity: a(theta + d) - a(theta) = J d + O(d^2) for a joint change of clearance and
+    K_b: small against the change, and halving d halves the relative error."""
     params = song2025()
     cond = BY_NAME["3500_steady"]
     window = window_of(cond, QUICK)
     drive = _drive(params, cond, window, QUICK.settle_s)
-    d = np.zeros(len(PARAMETERS))
-    d[I_C], d[I_K] = 0.004, -0.003
-    changed = _perturbed(_perturbed(params, PARAMETERS[I_C], d[I_C]), PARAMETERS[I_K], d[I_K])
-    actual = (_accelerations(changed, drive, window, QUICK) - steady.acc).ravel()
-    predicted = steady.jacobian @ d
-    assert np.linalg.norm(actual - predicted) < 0.02 * np.linalg.norm(actual)
+
+    def relative_error(scale: float) -> float:
+        d = np.zeros(len(PARAMETERS))
+        d[I_C], d[I_K] = 0.002 * scale, -0.0015 * scale
+        changed = _perturbed(_perturbed(params, PARAMETERS[I_C], d[I_C]), PARAMETERS[I_K],
+                             d[I_K])
+        actual = (_accelerations(changed, drive, window, QUICK) - steady.acc).ravel()
+        return float(np.linalg.norm(actual - steady.jacobian @ d) / np.linalg.norm(actual))
+
+    big, small = relative_error(1.0), relative_error(0.5)
+    assert big < 0.02
+    assert 1.5 < big / small < 2.6  # second-order remainder
 
 
 def test_gain_column_is_the_sensor_models_response(steady):
