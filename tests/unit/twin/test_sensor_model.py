@@ -193,3 +193,47 @@ def test_sensor_model_round_trips_and_rejects_bad_values():
         SensorChain(SensorModel(delay_s=1e-5), FS, 1)
     with pytest.raises(ValueError, match="0.45 x"):
         SensorChain(SensorModel(lowpass_cutoff_hz=1e5), FS, M)
+
+
+def test_housings_carry_the_total_weight_at_static_equilibrium():
+    """At rest the mesh force is internal: both housings together carry the gears' weight."""
+    from twin.model import build_model
+    from twin.sensor_chain import housing_forces
+    from twin.simulation import static_equilibrium
+
+    params = song2025()
+    model = build_model(params)
+    y = static_equilibrium(model, 300.0, 300.0, params.bearing.clearance_m)
+    f = housing_forces(model, y[None], np.zeros(1), params.bearing.clearance_m)[0]
+    g = params.gears
+    weight = (g.mass_pinion_kg + g.mass_gear_kg) * params.loads.gravity_m_per_s2
+    np.testing.assert_allclose(f[:2] + f[2:], [0.0, -weight], atol=1e-9 * weight)
+    assert np.hypot(*f[:2]) > 10 * weight  # each housing also carries the mesh force
+
+
+def test_plant_with_housing_sensors_reads_the_housing_not_the_gear(drive_and_params):
+    drive, params = drive_and_params
+    kw = dict(seed=0, settle_s=0.05, accel_noise_rms_m_per_s2=0.0)
+    centre = _accel(Plant(params, drive, **kw), 0.05)
+    soft = HousingMount(mass_kg=50.0, natural_frequency_hz=200.0, damping_ratio=0.05)
+    housing = _accel(Plant(params, drive, sensor_model=SensorModel(housing=soft), **kw), 0.05)
+    assert np.isfinite(housing).all()
+    # far above its 200 Hz resonance a housing answers a force F as F / m (a mass line)
+    ratio = np.std(housing, axis=0) / np.std(centre, axis=0)
+    assert np.all(ratio < 0.5) and np.all(ratio > 1e-3)
+
+
+def test_twin_plant_takes_the_sensor_flags():
+    from twin.cli import build_parser
+    from twin.cli.plant import _simulated
+
+    def first_block(extra):
+        args = build_parser().parse_args(["plant", "--speed-rpm", "3500", "--duration-s",
+                                          "0.02", *extra])
+        stream, _ = _simulated(args)
+        return next(s for s in stream if isinstance(s, AccelBlock)).samples
+
+    ideal = first_block([])
+    biased = first_block(["--accel-bias", "0.5,0,0,-2"])
+    np.testing.assert_allclose(biased - ideal, np.tile([0.5, 0.0, 0.0, -2.0], (100, 1)),
+                               atol=1e-9)
