@@ -36,8 +36,13 @@ def write_report(path: Path, s: dict, keys: dict[str, str]) -> None:
          "all-free bound is below its tolerance (10 % for log-parameters; "
          + ", ".join(f"{n} {par[n]['tolerance_in_unit']:g} {par[n]['unit']}" for n in NAMES
                      if par[n]["coordinate"] == "linear") + ").", "",
-         "Bias bound: with the clearance (and the set S) fitted and K_b fixed 1 % wrong, the "
-         "linearised fit moves by -(J_S^T J_S)^-1 J_S^T J_k dk.", "",
+         "Bias: with the clearance (and the set S) fitted and K_b fixed 1 % wrong, the "
+         "linearised fit moves by -(J_S^T J_S)^-1 J_S^T J_k dk. Sign: a model K_b 1 % above "
+         "the true one gives a clearance estimate that much above the truth (a stiffer "
+         "bearing in the model needs a wider clearance to deflect as much). The states are "
+         "the model's own here (a batch fit); a filter that also moves the states sees a "
+         "similar figure: the issue's replays at 3500 rpm moved the clearance by +10.8 / "
+         "-8.9 um for a plant K_b x0.95 / x1.05, about 2 um per 1 %.", "",
          "## Clearance against K_b", "",
          "| condition | CRB clearance all free (um) | CRB clearance, K_b known (um) | CRB K_b "
          "(%) | corr(clearance, K_b) | clearance error per 1 % K_b (um), clearance alone / "
