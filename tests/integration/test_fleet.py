@@ -27,12 +27,23 @@ def _twin(*args: str, **kw) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
 
 
-def _status(endpoint: str) -> dict:
+def _status_cli(endpoint: str) -> dict:
+    """``twin status --json``, as a user runs it."""
     out = subprocess.run([sys.executable, "-m", "twin.cli", "status", "--json", "--connect",
                           endpoint, "--mode", "client", "--timeout-s", "2"], env=ENV,
-                         capture_output=True, text=True, timeout=30)
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)["assets"]
+
+
+def _status(session) -> dict:
+    """The same rows, from the code behind ``twin status``, over a session kept open (a
+    process start a poll would be too slow for a loaded CI machine)."""
+    from dataclasses import asdict
+
+    from twin.cli.status import collect
+
+    return {k: asdict(v) for k, v in collect(session, timeout_s=2.0).items()}
 
 
 def _brief(rows: dict) -> dict:
@@ -202,7 +213,8 @@ def test_three_assets_through_two_meshed_routers(tmp_path):
     fleet_path.write_text(text)
     router_b = bz.make_config(listen=ep_b, connect=ep_a, mode="router")
     plants: dict[str, subprocess.Popen] = {}
-    with bz.run_router(ep_a), bz.open_session(router_b):
+    with bz.run_router(ep_a), bz.open_session(router_b), bz.open_session(
+            bz.make_config(connect=ep_b, mode="client")) as viewer:
         fleet = _twin("fleet", str(fleet_path), cwd=tmp_path)
         try:
             for i, a in enumerate(assets):
@@ -212,14 +224,14 @@ def test_three_assets_through_two_meshed_routers(tmp_path):
                                   "--bearing-clearance-um", str(10 + 2 * i), "--wait-s", "180")
 
             def all_running():
-                rows = _status(ep_b)
+                rows = _status(viewer)
                 ok = all(a in rows and rows[a]["state"] == "running" and rows[a]["plant_alive"]
                          and rows[a]["center_distance_m"] is not None for a in assets)
                 ok = ok and rows["line-1"]["bearing_clearance_m"] is not None
                 return rows if ok else None
 
             rows = _wait(all_running, 240, every_s=1.0)
-            assert rows, _brief(_status(ep_b))
+            assert rows, _brief(_status(viewer))
             for a in assets:
                 r = rows[a]
                 assert r["twin_alive"] and r["supervisor_state"] == "running"
@@ -232,21 +244,25 @@ def test_three_assets_through_two_meshed_routers(tmp_path):
             plants["line-2"].wait()
 
             def line_2_stale():
-                rows = _status(ep_b)
+                rows = _status(viewer)
                 r = rows.get("line-2", {})
                 stale = r.get("state") == "stale_input" and not r.get("plant_alive")
                 return rows if stale else None
 
             stale = _wait(line_2_stale, 60, every_s=1.0)
-            assert stale, _brief(_status(ep_b))
+            assert stale, _brief(_status(viewer))
 
             def others_go_on():
-                r = _status(ep_b)
+                r = _status(viewer)
                 newer = all((r.get(a, {}).get("status_t_ns") or 0) > rows[a]["status_t_ns"]
                             and r[a]["state"] == "running" for a in ("line-1", "line-3"))
                 return r if newer else None
 
-            assert _wait(others_go_on, 60, every_s=1.0), _brief(_status(ep_b))
+            assert _wait(others_go_on, 60, every_s=1.0), _brief(_status(viewer))
+            cli = _status_cli(ep_b)  # the command shows what the code behind it sees
+            assert set(cli) == set(assets)
+            assert cli["line-2"]["state"] == "stale_input" and not cli["line-2"]["plant_alive"]
+            assert cli["line-1"]["twin_alive"] and cli["line-3"]["twin_alive"]
         finally:
             for p in plants.values():
                 _stop(p, timeout_s=10)
