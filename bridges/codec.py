@@ -3,14 +3,21 @@
 The schemas are generated from the dataclasses of :mod:`twin.signals` (field names, annotations
 and attribute docstrings), so the twin's sample types stay the single source of truth. Every
 message is one flat JSON object: scalars directly as fields, the accelerometer block's samples
-as rows (one row per sample time, one column per channel).
+as one flat array per channel, keyed by the channel's name (``"a_xp": [...]``).
+
+The schemas also parse in the Foxglove lineage of viewers (foxglove/studio, Lichtblick), whose
+JSON Schema reader accepts only objects that list ``properties`` and arrays whose items are
+scalars or such objects: hence one array per channel rather than an array of rows, and the
+by-reason counts as an object with one property per known reason.
 
 ``decode`` does not run a JSON Schema validator (too slow for 100 blocks per second); it runs
 hand-written checks that accept and reject the same documents as the generated schema. The
-one rule a JSON Schema cannot express, that every row of ``samples`` has exactly as many values
-as ``channels`` has names, is checked by ``decode`` only (reason ``bad_shape``). The payload
-size limit is a property of the bytes, not of the document, and is likewise checked by
-``decode`` only (reason ``oversized``).
+rules a JSON Schema cannot express (the channel arrays are exactly the names in ``channels``,
+all of one length) are checked by ``decode`` only (reasons ``missing_field``,
+``unknown_field``, ``bad_shape``). The payload size limit is a property of the bytes, not of
+the document, and is likewise checked by ``decode`` only (reason ``oversized``). ``decode``
+also reads the former block layout, ``samples`` as rows (one array per sample time), so that
+recordings made before the change still replay; ``encode`` never writes it.
 
 Run ``python -m bridges.codec --markdown`` to print the schema section of ``docs/protocol.md``.
 """
@@ -39,7 +46,7 @@ except ImportError:  # pragma: no cover - depends on the environment
     _orjson = None
 
 from twin import signals
-from twin.signals import SIGNAL_TYPES, AccelBlock
+from twin.signals import ACCEL_CHANNELS, SIGNAL_TYPES, AccelBlock
 
 SCHEMA_ENCODING = "jsonschema"
 """MCAP schema encoding of every schema produced here."""
@@ -78,6 +85,25 @@ REASONS = (
     "bad_shape",
 )
 """Machine-readable reasons of :class:`CodecError`."""
+
+
+def known_reasons() -> tuple[str, ...]:
+    """Every rejection reason the twin reports: the codec's, then the loop's.
+
+    They are the properties of a by-reason count in ``twin/status`` (the loop is imported only
+    here, when a schema is built, so that decoding stays light for plants and readers).
+    """
+    try:
+        from twin.loop import LOOP_REASONS
+    except ImportError:  # pragma: no cover - the loop is part of the package
+        LOOP_REASONS = ()
+    return REASONS + tuple(r for r in LOOP_REASONS if r not in REASONS)
+
+
+BLOCK_FIXED_FIELDS = ("t0_ns", "rate_hz", "channels")
+"""The accelerometer block's fields besides its channel arrays."""
+LEGACY_SAMPLES_FIELD = "samples"
+"""The former block layout's rows field, still read by ``decode`` (never written)."""
 
 
 class CodecError(ValueError):
@@ -119,7 +145,8 @@ _DESCRIPTION_OVERRIDES = {
     "t0_ns": "Data time of the first row of the block, integer nanoseconds.",
     "rate_hz": "Sample rate; row i is taken at t0_ns + round(i * 1e9 / rate_hz).",
     "channels": "Channel names, one per column of samples (non-empty, unique).",
-    "samples": "Accelerations, one row per sample time, one column per channel.",
+    "samples": "Accelerations of one channel, one value per sample time: one array per name in "
+               "channels, keyed by that name, all of one length.",
     "accepted": "Messages accepted since start.",
     "rejected": "Messages rejected since start.",
     "rejected_by_reason": "Rejected messages by reason (see the protocol document).",
@@ -155,14 +182,14 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
 @dataclass(frozen=True)
 class _Field:
     name: str
-    category: str  # int, float, str, str_tuple, matrix, count_map
+    category: str  # int, float, bool, str, str_tuple, matrix, count_map
     unit: str
     description: str
     minimum: float
     maximum: float
     exclusive_minimum: bool
     optional: bool = False
-    """May be omitted (a ``float | None`` field whose value is None is not written)."""
+    """May be omitted (an ``X | None`` field whose value is None is not written)."""
 
 
 def _attribute_docstrings(kind: type) -> dict[str, str]:
@@ -195,6 +222,8 @@ def _optional_inner(annotation: Any) -> Any | None:
 
 
 def _category(annotation: Any) -> str:
+    if annotation is bool:
+        return "bool"
     if annotation is int:
         return "int"
     if annotation is float:
@@ -228,8 +257,8 @@ def _make_fields(kind: type) -> tuple[_Field, ...]:
         inner = _optional_inner(hints[f.name])
         optional = inner is not None
         cat = _category(inner if optional else hints[f.name])
-        if optional and cat != "float":
-            raise TypeError(f"only optional floats are supported on the wire ({f.name})")
+        if optional and cat == "matrix":
+            raise TypeError(f"an array field cannot be optional on the wire ({f.name})")
         unit = _unit(f.name)
         if f.name in _DESCRIPTION_OVERRIDES:
             text = _DESCRIPTION_OVERRIDES[f.name]
@@ -289,12 +318,30 @@ def _number_schema(f: _Field, type_name: str) -> dict[str, Any]:
     return s
 
 
+def _integer_count_schema() -> dict[str, Any]:
+    return {"type": "integer", "minimum": 0, "maximum": MAX_INT}
+
+
+def _channel_schema(f: _Field, channel: str | None) -> dict[str, Any]:
+    """One channel's samples: a flat array of numbers (``channel`` None: any other name)."""
+    which = f"Channel {channel}" if channel else "Any other channel named in channels"
+    return {
+        "description": f"{which}: {f.description} Unit: {f.unit}.",
+        "type": "array",
+        "items": _number_schema(f, "number"),
+        "minItems": 1,
+        "maxItems": MAX_BLOCK_SAMPLES,
+    }
+
+
 def _field_schema(f: _Field) -> dict[str, Any]:
     desc = f.description + (f" Unit: {f.unit}." if f.unit else "")
     if f.category == "int":
         s = _number_schema(f, "integer")
     elif f.category == "float":
         s = _number_schema(f, "number")
+    elif f.category == "bool":
+        s = {"type": "boolean"}
     elif f.category == "str":
         s = {"type": "string"}
     elif f.category == "str_tuple":
@@ -305,22 +352,15 @@ def _field_schema(f: _Field) -> dict[str, Any]:
             "maxItems": MAX_CHANNELS,
             "uniqueItems": True,
         }
-    elif f.category == "matrix":
-        s = {
-            "type": "array",
-            "items": {
-                "type": "array",
-                "items": _number_schema(f, "number"),
-                "minItems": 1,
-                "maxItems": MAX_CHANNELS,
-            },
-            "minItems": 1,
-            "maxItems": MAX_BLOCK_SAMPLES,
-        }
-        desc += " Every row has exactly one value per channel."
     elif f.category == "count_map":
-        s = {"type": "object", "additionalProperties": _number_schema(f, "integer")}
-    else:  # pragma: no cover
+        # Foxglove's reader needs named properties: one per known reason (absent when 0);
+        # additionalProperties keeps a reason added later valid.
+        s = {
+            "type": "object",
+            "properties": {r: _integer_count_schema() for r in known_reasons()},
+            "additionalProperties": _integer_count_schema(),
+        }
+    else:  # pragma: no cover - the matrix is written as channel arrays by schema_for
         raise AssertionError(f.category)
     return {"description": desc, **s}
 
@@ -332,17 +372,30 @@ def schema_name(kind: type) -> str:
 
 
 def schema_for(kind: type) -> dict[str, Any]:
-    """The flat JSON Schema (draft 2020-12) of one signal type."""
+    """The flat JSON Schema (draft 2020-12) of one signal type.
+
+    An array field (the accelerometer block's samples) becomes one array property per channel:
+    the known channels (:data:`twin.signals.ACCEL_CHANNELS`) by name, others through
+    ``additionalProperties``.
+    """
     flds = _check_kind(kind)
+    props: dict[str, Any] = {}
+    additional: bool | dict[str, Any] = False
+    for f in flds:
+        if f.category == "matrix":
+            props.update({ch: _channel_schema(f, ch) for ch in ACCEL_CHANNELS})
+            additional = _channel_schema(f, None)
+        else:
+            props[f.name] = _field_schema(f)
     return {
         "$schema": JSON_SCHEMA_DIALECT,
         "$id": f"urn:{SCHEMA_NAMESPACE}:{kind.__name__}",
         "title": schema_name(kind),
         "description": " ".join((kind.__doc__ or "").split()),
         "type": "object",
-        "properties": {f.name: _field_schema(f) for f in flds},
-        "required": [f.name for f in flds if not f.optional],
-        "additionalProperties": False,
+        "properties": props,
+        "required": [f.name for f in flds if not f.optional and f.category != "matrix"],
+        "additionalProperties": additional,
     }
 
 
@@ -428,6 +481,12 @@ def _check_float(f: _Field, v: Any) -> float:
     return v
 
 
+def _check_bool(f: _Field, v: Any) -> bool:
+    if type(v) is not bool:
+        raise _fail("wrong_type", f.name, f"expected boolean, got {type(v).__name__}")
+    return v
+
+
 def _check_str(f: _Field, v: Any) -> str:
     if type(v) is not str:
         raise _fail("wrong_type", f.name, f"expected string, got {type(v).__name__}")
@@ -504,6 +563,45 @@ def _check_matrix_fast(f: _Field, v: Any) -> np.ndarray:
     return _check_matrix(f, v)
 
 
+def _check_vector(f: _Field, name: str, v: Any) -> np.ndarray:
+    """One channel's samples: a non-empty flat array of finite numbers within range."""
+    if type(v) is not list:
+        raise _fail("wrong_type", name, f"expected array of numbers, got {type(v).__name__}")
+    n = len(v)
+    if n == 0:
+        raise _fail("bad_shape", name, "no samples")
+    if n > MAX_BLOCK_SAMPLES:
+        raise _fail("oversized", name, f"{n} samples > MAX_BLOCK_SAMPLES={MAX_BLOCK_SAMPLES}")
+    if not set(map(type, v)) <= _NUMBER_TYPES:
+        raise _fail("wrong_type", name, "non-numeric value")
+    try:
+        a = np.array(v, dtype=np.float64)
+    except OverflowError:
+        raise _fail("out_of_range", name, "integer too large") from None
+    peak = np.abs(a).max()
+    if not peak <= f.maximum:  # also true for nan
+        if not np.isfinite(a).all():
+            raise _fail("not_finite", name, "non-finite value")
+        raise _fail("out_of_range", name, f"|a| = {peak:g} > {f.maximum:g}")
+    return a
+
+
+def _check_vector_fast(f: _Field, name: str, v: Any) -> np.ndarray:
+    """:func:`_check_vector`, vectorised; falls back to it on any anomaly (as
+    :func:`_check_matrix_fast` does, an exact 0 or 1 takes the careful path: it may be a
+    JSON boolean that ``np.array`` turned into a number)."""
+    if type(v) is list and 0 < len(v) <= MAX_BLOCK_SAMPLES:
+        try:
+            a = np.array(v)
+        except (ValueError, TypeError, OverflowError):
+            a = None
+        if a is not None and a.ndim == 1 and a.dtype.kind in "fi":
+            a = a.astype(np.float64, copy=False)
+            if np.abs(a).max() <= f.maximum and not ((a == 0.0) | (a == 1.0)).any():
+                return a
+    return _check_vector(f, name, v)
+
+
 def _check_count_map(f: _Field, v: Any) -> dict[str, int]:
     if type(v) is not dict:
         raise _fail("wrong_type", f.name, f"expected object, got {type(v).__name__}")
@@ -513,6 +611,7 @@ def _check_count_map(f: _Field, v: Any) -> dict[str, int]:
 _CHECKERS: dict[str, Callable[[_Field, Any], Any]] = {
     "int": _check_int,
     "float": _check_float,
+    "bool": _check_bool,
     "str": _check_str,
     "str_tuple": _check_str_tuple,
     "matrix": _check_matrix,
@@ -540,6 +639,8 @@ _PLANS: dict[type, _Plan] = {
 
 
 def _build(kind: type, plan: _Plan, obj: dict[str, Any]) -> Any:
+    if kind is AccelBlock:
+        return _build_block(plan, obj)
     if obj.keys() != plan.name_set:
         for name in plan.names:
             if name not in obj and name in plan.required_set:
@@ -550,21 +651,46 @@ def _build(kind: type, plan: _Plan, obj: dict[str, Any]) -> Any:
         # only optional fields are missing
         return kind(**{name: check(f, obj[name]) for name, check, f in plan.checks
                        if name in obj})
-    if kind is AccelBlock:
-        values = {
-            name: check(f, obj[name])
-            for name, check, f in plan.checks
-            if check is not _check_matrix
-        }
-        samples = _check_matrix_fast(_SAMPLES_FIELD, obj["samples"])
-        if samples.shape[1] != len(values["channels"]):
-            raise _fail(
-                "bad_shape",
-                "samples",
-                f"rows of {samples.shape[1]} values for {len(values['channels'])} channels",
-            )
-        return AccelBlock(samples=samples, **values)
     return kind(**{name: check(f, obj[name]) for name, check, f in plan.checks})
+
+
+_RESERVED_CHANNEL_NAMES = frozenset(BLOCK_FIXED_FIELDS) | {LEGACY_SAMPLES_FIELD}
+
+
+def _build_block(plan: _Plan, obj: dict[str, Any]) -> AccelBlock:
+    """An accelerometer block from its channel arrays, or from the former ``samples`` rows."""
+    for name in BLOCK_FIXED_FIELDS:
+        if name not in obj:
+            raise _fail("missing_field", name, "required field missing")
+    legacy = LEGACY_SAMPLES_FIELD in obj
+    values = {name: check(f, obj[name]) for name, check, f in plan.checks
+              if name in BLOCK_FIXED_FIELDS}
+    channels = values["channels"]
+    clash = [c for c in channels if c in _RESERVED_CHANNEL_NAMES]
+    if clash:
+        raise _fail("bad_shape", "channels", f"channel name {clash[0]!r} is reserved")
+    if legacy:
+        extra = sorted(set(obj) - _RESERVED_CHANNEL_NAMES)
+        if extra:
+            raise _fail("unknown_field", extra[0], "field not in the schema (rows layout)")
+    else:
+        extra = sorted(set(obj) - set(BLOCK_FIXED_FIELDS) - set(channels))
+        if extra:
+            raise _fail("unknown_field", extra[0], "not a field, nor a name in channels")
+    if legacy:
+        samples = _check_matrix_fast(_SAMPLES_FIELD, obj[LEGACY_SAMPLES_FIELD])
+        if samples.shape[1] != len(channels):
+            raise _fail("bad_shape", LEGACY_SAMPLES_FIELD,
+                        f"rows of {samples.shape[1]} values for {len(channels)} channels")
+        return AccelBlock(samples=samples, **values)
+    for ch in channels:
+        if ch not in obj:
+            raise _fail("missing_field", ch, "no samples for this channel of channels")
+    cols = [_check_vector_fast(_SAMPLES_FIELD, ch, obj[ch]) for ch in channels]
+    if len({c.size for c in cols}) != 1:
+        raise _fail("bad_shape", channels[0], "channel arrays of different lengths: "
+                    + ", ".join(f"{ch} {c.size}" for ch, c in zip(channels, cols, strict=True)))
+    return AccelBlock(samples=np.column_stack(cols), **values)
 
 
 _SAMPLES_FIELD = next(f for f in _FIELDS[AccelBlock] if f.category == "matrix")
@@ -592,19 +718,24 @@ def _encode_block(sample: AccelBlock, plan: _Plan) -> bytes:
     for name, check, f in plan.checks:
         if check is not _check_matrix:
             obj[name] = check(f, obj[name])
-    a = np.ascontiguousarray(sample.samples, dtype=np.float64)
+    channels = obj["channels"]
+    a = np.asarray(sample.samples, dtype=np.float64)
     if a.ndim != 2:
         raise _fail("bad_shape", "samples", f"expected a 2-D array, got shape {a.shape}")
-    if not (0 < a.shape[0] <= MAX_BLOCK_SAMPLES) or a.shape[1] != len(obj["channels"]):
-        raise _fail("bad_shape", "samples", f"shape {a.shape} for {len(obj['channels'])} channels")
+    if not (0 < a.shape[0] <= MAX_BLOCK_SAMPLES) or a.shape[1] != len(channels):
+        raise _fail("bad_shape", "samples", f"shape {a.shape} for {len(channels)} channels")
+    clash = [c for c in channels if c in _RESERVED_CHANNEL_NAMES]
+    if clash:
+        raise _fail("bad_shape", "channels", f"channel name {clash[0]!r} is reserved")
     if not np.isfinite(a).all():
         raise _fail("not_finite", "samples", "non-finite value")
     if a.size and np.abs(a).max() > MAX_ACCEL_ABS:
         raise _fail("out_of_range", "samples", f"|a| > {MAX_ACCEL_ABS:g}")
-    obj["samples"] = a
+    columns = np.ascontiguousarray(a.T)  # each row of it is one channel, contiguous
     if _orjson is not None:
+        obj.update(zip(channels, columns, strict=True))
         return _orjson.dumps(obj, option=_orjson.OPT_SERIALIZE_NUMPY)
-    obj["samples"] = a.tolist()
+    obj.update(zip(channels, columns.tolist(), strict=True))
     return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
 
 
@@ -686,17 +817,18 @@ def _range_text(f: _Field) -> str:
     hi = "2^63 - 1" if f.maximum == MAX_INT else f"{f.maximum:g}"
     text = f"{lo}{f.minimum:g}, {hi}]"
     if f.category == "matrix":
-        text = f"1..{MAX_BLOCK_SAMPLES} rows; each value finite, in {text}"
+        text = f"1..{MAX_BLOCK_SAMPLES} values; each finite, in {text}"
     return text
 
 
 _TYPE_TEXT = {
     "int": "integer",
     "float": "number",
+    "bool": "boolean",
     "str": "string",
     "str_tuple": "array of strings",
-    "matrix": "array of arrays of numbers",
-    "count_map": "object of integers",
+    "matrix": "array of numbers (one per channel)",
+    "count_map": "object of integers (one per reason)",
 }
 
 
@@ -716,7 +848,11 @@ def markdown() -> str:
             unit = f.unit or "-"
             rng = _range_text(f) or "-"
             kind_text = _TYPE_TEXT[f.category]
-            out.append(f"| `{f.name}` | {kind_text} | {unit} | {rng} | {f.description} |")
+            name = f"`{f.name}`"
+            if f.category == "matrix":
+                name = ", ".join(f"`{c}`" for c in ACCEL_CHANNELS)
+                name += ", ... (each name in `channels`)"
+            out.append(f"| {name} | {kind_text} | {unit} | {rng} | {f.description} |")
         out.append("")
         out.append("```json")
         out.append(json.dumps(schema_for(kind), indent=2))

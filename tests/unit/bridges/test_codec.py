@@ -146,6 +146,13 @@ def _obj(kind: type, **changes) -> dict:
             "t0_ns": 1,
             "rate_hz": 1e4,
             "channels": ["a", "b"],
+            "a": [0.25, 3.5],
+            "b": [-0.5, 4.0],
+        },
+        LEGACY: {
+            "t0_ns": 1,
+            "rate_hz": 1e4,
+            "channels": ["a", "b"],
             "samples": [[0.25, -0.5], [3.5, 4.0]],
         },
         Status: {
@@ -160,6 +167,7 @@ def _obj(kind: type, **changes) -> dict:
         Estimate: json.loads(encode(_random_sample(Estimate, np.random.default_rng(1)))),
     }[kind]
     out = dict(base)
+    kind = AccelBlock if kind is LEGACY else kind
     for k, v in changes.items():
         if v is _DROP:
             del out[k]
@@ -169,13 +177,15 @@ def _obj(kind: type, **changes) -> dict:
 
 
 _DROP = object()
+LEGACY = "legacy"
+"""Stands for AccelBlock in the former layout (``samples`` as rows) in the helpers below."""
 
 
-def _payload(kind: type, **changes) -> bytes:
+def _payload(kind, **changes) -> bytes:
     return json.dumps(_obj(kind, **changes)).encode()
 
 
-def _raw(kind: type, field: str, literal: str) -> bytes:
+def _raw(kind, field: str, literal: str) -> bytes:
     """A payload whose ``field`` is the raw JSON text ``literal`` (for NaN and the like)."""
     obj = _obj(kind, **{field: "@@"})
     return json.dumps(obj).replace('"@@"', literal).encode()
@@ -207,22 +217,30 @@ BAD = [
     (Status, _payload(Status, rejected_by_reason={"late": "1"}), "wrong_type", True),
     (AccelBlock, _payload(AccelBlock, channels="ab"), "wrong_type", True),
     (AccelBlock, _payload(AccelBlock, channels=["a", 2]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples="x"), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[1.0, 2.0]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, "2"], [3.0, 4.0]]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, None], [3.0, 4.0]]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[0.5, True], [3.0, 4.0]]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[True, True], [True, True]]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, [2.0]], [3.0, 4.0]]), "wrong_type", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, {}], [3.0, 4.0]]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a="x"), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a=[[1.0], [2.0]]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, "2"]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, None]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a=[0.5, True]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a=[True, True], b=[True, True]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, {}]), "wrong_type", True),
+    (AccelBlock, _payload(AccelBlock, extra=1), "unknown_field", True),
+    (LEGACY, _payload(LEGACY, samples="x"), "wrong_type", True),
+    (LEGACY, _payload(LEGACY, samples=[1.0, 2.0]), "wrong_type", True),
+    (LEGACY, _payload(LEGACY, samples=[[1.0, "2"], [3.0, 4.0]]), "wrong_type", True),
+    (LEGACY, _payload(LEGACY, samples=[[0.5, True], [3.0, 4.0]]), "wrong_type", True),
+    (LEGACY, _payload(LEGACY, samples=[[True, True], [True, True]]), "wrong_type", True),
+    (LEGACY, _payload(LEGACY, samples=[[1.0, [2.0]], [3.0, 4.0]]), "wrong_type", True),
+    (LEGACY, _payload(LEGACY, a=[1.0, 2.0]), "unknown_field", True),
     (SpeedSample, _raw(SpeedSample, "speed_rpm", "NaN"), "not_finite", True),
     (SpeedSample, _raw(SpeedSample, "speed_rpm", "Infinity"), "not_finite", True),
     (SpeedSample, _raw(SpeedSample, "speed_rpm", "1e400"), "not_finite", True),
     (SpeedSample, _raw(SpeedSample, "t_ns", "-Infinity"), "not_finite", True),
     (Estimate, _raw(Estimate, "nis", "-Infinity"), "not_finite", True),
     (Estimate, _raw(Estimate, "nis", "1e999"), "not_finite", True),
-    (AccelBlock, _raw(AccelBlock, "samples", "[[1.0, NaN], [0.0, 0.0]]"), "not_finite", True),
-    (AccelBlock, _raw(AccelBlock, "samples", "[[1.0, 1e400], [0.0, 0.0]]"), "not_finite", True),
+    (AccelBlock, _raw(AccelBlock, "a", "[1.0, NaN]"), "not_finite", True),
+    (AccelBlock, _raw(AccelBlock, "b", "[1.0, 1e400]"), "not_finite", True),
+    (LEGACY, _raw(LEGACY, "samples", "[[1.0, NaN], [0.0, 0.0]]"), "not_finite", True),
     (SpeedSample, _payload(SpeedSample, t_ns=-1), "out_of_range", True),
     (SpeedSample, _payload(SpeedSample, t_ns=2**63), "out_of_range", True),
     (SpeedSample, _payload(SpeedSample, t_ns=10**30), "out_of_range", True),
@@ -235,15 +253,23 @@ BAD = [
     (AccelBlock, _payload(AccelBlock, rate_hz=-5.0), "out_of_range", True),
     (AccelBlock, _payload(AccelBlock, rate_hz=1e6 + 1), "out_of_range", True),
     (AccelBlock, _payload(AccelBlock, t0_ns=-1), "out_of_range", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, 2e6], [3.0, 4.0]]), "out_of_range", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, -2e6], [3.0, 4.0]]), "out_of_range", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, 10**30], [3, 4]]), "out_of_range", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, 10**400], [3, 4]]), "out_of_range", True),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, 2e6]), "out_of_range", True),
+    (AccelBlock, _payload(AccelBlock, b=[1.0, -2e6]), "out_of_range", True),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, 10**30]), "out_of_range", True),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, 10**400]), "out_of_range", True),
+    (LEGACY, _payload(LEGACY, samples=[[1.0, 2e6], [3.0, 4.0]]), "out_of_range", True),
     (Status, _payload(Status, accepted=-1), "out_of_range", True),
     (Status, _payload(Status, rejected_by_reason={"late": -1}), "out_of_range", True),
     (
         AccelBlock,
-        _payload(AccelBlock, samples=[[0.5, 0.5]] * (codec.MAX_BLOCK_SAMPLES + 1)),
+        _payload(AccelBlock, a=[0.5] * (codec.MAX_BLOCK_SAMPLES + 1),
+                 b=[0.5] * (codec.MAX_BLOCK_SAMPLES + 1)),
+        "oversized",
+        True,
+    ),
+    (
+        LEGACY,
+        _payload(LEGACY, samples=[[0.5, 0.5]] * (codec.MAX_BLOCK_SAMPLES + 1)),
         "oversized",
         True,
     ),
@@ -251,18 +277,23 @@ BAD = [
     (AccelBlock, _payload(AccelBlock, channels=["a", "a"]), "bad_shape", True),
     (AccelBlock, _payload(AccelBlock, channels=["a", ""]), "bad_shape", True),
     (AccelBlock, _payload(AccelBlock, channels=[f"c{i}" for i in range(65)]), "bad_shape", True),
-    (AccelBlock, _payload(AccelBlock, samples=[]), "bad_shape", True),
-    (AccelBlock, _payload(AccelBlock, samples=[[], []]), "bad_shape", True),
-    # The two rules a JSON Schema cannot state: decode alone enforces them.
+    (AccelBlock, _payload(AccelBlock, a=[], b=[]), "bad_shape", True),
+    (LEGACY, _payload(LEGACY, samples=[]), "bad_shape", True),
+    (LEGACY, _payload(LEGACY, samples=[[], []]), "bad_shape", True),
+    (LEGACY, _payload(LEGACY, samples=[[1.0, 2.0], [3.0]]), "bad_shape", True),
+    # The rules a JSON Schema cannot state: decode alone enforces them.
     (SpeedSample, _payload(SpeedSample) + b" " * codec.MAX_PAYLOAD_BYTES, "oversized", False),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, 2.0], [3.0]]), "bad_shape", False),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0], [3.0]]), "bad_shape", False),
-    (AccelBlock, _payload(AccelBlock, samples=[[1.0, 2.0, 3.0]]), "bad_shape", False),
+    (AccelBlock, _payload(AccelBlock, a=[1.0, 2.0], b=[3.0]), "bad_shape", False),
+    (AccelBlock, _payload(AccelBlock, b=_DROP), "missing_field", False),
+    (AccelBlock, _payload(AccelBlock, c=[1.0, 2.0]), "unknown_field", False),
+    (AccelBlock, _payload(AccelBlock, channels=["a", "b", "samples"], samples=[1.0, 2.0]),
+     "bad_shape", False),
 ]
 
 
 @pytest.mark.parametrize("kind, payload, reason, schema_rejects", BAD)
 def test_decode_rejects_with_reason(kind, payload, reason, schema_rejects, backend):
+    kind = AccelBlock if kind is LEGACY else kind
     with pytest.raises(CodecError) as exc:
         decode(kind, payload)
     assert exc.value.reason == reason, exc.value
@@ -286,8 +317,11 @@ def _schema_accepts(kind: type, payload: bytes) -> bool:
     return jsonschema.Draft202012Validator(schema_for(kind)).is_valid(obj)
 
 
-@pytest.mark.parametrize("kind, payload, reason, schema_rejects", BAD)
+@pytest.mark.parametrize("kind, payload, reason, schema_rejects",
+                         [b for b in BAD if b[0] is not LEGACY])
 def test_json_schema_rejects_the_same_inputs(kind, payload, reason, schema_rejects):
+    # (the schema describes the current layout only; the former rows layout is read by
+    # decode alone, see test_former_rows_layout_still_decodes_exactly)
     assert _schema_accepts(kind, payload) is (not schema_rejects)
 
 
@@ -306,13 +340,19 @@ def test_schema_is_flat_and_complete(kind):
     schema = schema_for(kind)
     names = [f.name for f in fields(kind)]
     assert schema["title"] == codec.schema_name(kind) == f"gear_twin.{kind.__name__}"
-    assert schema["description"] and schema["additionalProperties"] is False
+    assert schema["description"]
     optional = [f.name for f in fields(kind) if f.default is None]
-    assert list(schema["properties"]) == names
-    assert schema["required"] == [n for n in names if n not in optional]
+    if kind is AccelBlock:  # the samples travel as one array per channel
+        assert list(schema["properties"]) == [*codec.BLOCK_FIXED_FIELDS, *ACCEL_CHANNELS]
+        assert schema["required"] == list(codec.BLOCK_FIXED_FIELDS)
+        assert schema["additionalProperties"]["type"] == "array"
+    else:
+        assert schema["additionalProperties"] is False
+        assert list(schema["properties"]) == names
+        assert schema["required"] == [n for n in names if n not in optional]
     for name, prop in schema["properties"].items():
         assert prop["description"], name
-        assert prop["type"] in ("integer", "number", "string", "array", "object")
+        assert prop["type"] in ("integer", "number", "string", "array", "object", "boolean")
         if prop["type"] in ("integer", "number"):
             assert "Unit:" in prop["description"], name
     json.dumps(schema)  # serialisable as is
@@ -323,11 +363,75 @@ def test_schema_types_follow_annotations():
     assert props["t0_ns"]["type"] == "integer"
     assert props["rate_hz"]["type"] == "number" and props["rate_hz"]["exclusiveMinimum"] == 0
     assert props["channels"]["items"]["type"] == "string" and props["channels"]["uniqueItems"]
-    assert props["samples"]["items"]["items"]["type"] == "number"
-    assert "m/s^2" in props["samples"]["description"]
-    status = schema_for(Status)["properties"]
-    assert status["rejected_by_reason"]["additionalProperties"]["type"] == "integer"
+    for ch in ACCEL_CHANNELS:
+        assert props[ch]["items"]["type"] == "number" and props[ch]["items"]["maximum"] == 1e6
+        assert "m/s^2" in props[ch]["description"]
+    status = schema_for(Status)["properties"]["rejected_by_reason"]
+    assert status["additionalProperties"]["type"] == "integer"
+    from twin.loop import LOOP_REASONS
+
+    assert set(status["properties"]) == set(codec.REASONS) | set(LOOP_REASONS)
+    assert all(p["type"] == "integer" and p["minimum"] == 0 for p in status["properties"].values())
     assert schema_for(SpeedSample)["properties"]["speed_rpm"]["maximum"] == 20000
+
+
+def test_a_reason_added_later_still_decodes_and_validates():
+    payload = _payload(Status, rejected_by_reason={"late": 2, "reason_of_a_newer_twin": 1})
+    assert decode(Status, payload).rejected_by_reason["reason_of_a_newer_twin"] == 1
+    assert _schema_accepts(Status, payload)
+
+
+def test_block_layout_is_one_array_per_channel(backend):
+    rng = np.random.default_rng(5)
+    block = AccelBlock(7, 10_000.0, ("a_yg", "extra", "a_xp"), rng.normal(size=(50, 3)))
+    obj = json.loads(encode(block))
+    assert set(obj) == {"t0_ns", "rate_hz", "channels", "a_yg", "extra", "a_xp"}
+    assert obj["channels"] == ["a_yg", "extra", "a_xp"]
+    for j, ch in enumerate(block.channels):
+        assert obj[ch] == block.samples[:, j].tolist()
+    back = decode(AccelBlock, encode(block))
+    _assert_identical(block, back)
+    assert back.samples.shape == (50, 3) and back.samples.flags["C_CONTIGUOUS"]
+    with pytest.raises(CodecError) as exc:
+        encode(AccelBlock(7, 1e4, ("a", "t0_ns"), np.zeros((2, 2))))
+    assert exc.value.reason == "bad_shape"
+
+
+def test_former_rows_layout_still_decodes_exactly(backend):
+    """Recordings made before the per-channel layout hold ``samples`` as rows: they decode
+    into the same block, bit for bit, as the new layout of the same values."""
+    rng = np.random.default_rng(11)
+    rows = rng.normal(scale=300.0, size=(100, 4))
+    rows[3, 1] = 0.0  # an exact 0 takes the careful path
+    legacy = json.dumps({"t0_ns": 10**9, "rate_hz": 1e4, "channels": list(ACCEL_CHANNELS),
+                         "samples": rows.tolist()}).encode()
+    old = decode(AccelBlock, legacy)
+    assert old.samples.tobytes() == rows.tobytes()
+    new = decode(AccelBlock, encode(old))
+    _assert_identical(old, new)
+    assert b"samples" not in encode(old)
+    assert codec.payload_of(old) == legacy  # what arrived is what a logger writes
+
+
+def test_optional_fields_of_any_scalar_type_are_supported():
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class Probe:
+        t_ns: int
+        seq: int | None = None
+        flag: bool | None = None
+        note: str | None = None
+        counts: dict[str, int] | None = None
+
+    flds = {f.name: f for f in codec._make_fields(Probe)}
+    assert flds["seq"].optional and flds["seq"].category == "int"
+    assert codec._field_schema(flds["seq"])["type"] == "integer"
+    assert codec._field_schema(flds["flag"])["type"] == "boolean"
+    assert codec._field_schema(flds["counts"])["properties"]
+    assert codec._check_bool(flds["flag"], True) is True
+    with pytest.raises(CodecError):
+        codec._check_bool(flds["flag"], 1)
 
 
 def test_topics_keys_and_prefixes():
