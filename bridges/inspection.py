@@ -106,16 +106,28 @@ def _is_number(v: Any) -> bool:
 
 
 def _is_block(obj: dict) -> bool:
+    channels = obj.get("channels")
     return (
-        isinstance(obj.get("samples"), list)
-        and isinstance(obj.get("channels"), list)
+        isinstance(channels, list)
+        and (isinstance(obj.get("samples"), list)  # the former rows layout
+             or all(isinstance(obj.get(str(c)), list) for c in channels))
         and _is_number(obj.get("rate_hz"))
         and _is_number(obj.get("t0_ns"))
     )
 
 
+def _block_rows(obj: dict) -> np.ndarray:
+    """(n, channels): from one array per channel, or from the former ``samples`` rows."""
+    if "samples" in obj:
+        return np.asarray(obj["samples"], dtype=np.float64)
+    cols = [np.asarray(obj[str(c)], dtype=np.float64) for c in obj["channels"]]
+    if not cols or len({c.shape for c in cols}) != 1 or cols[0].ndim != 1:
+        return np.empty((0, 0))
+    return np.column_stack(cols)
+
+
 def _add_block(st: _Stream, obj: dict) -> None:
-    rows = np.asarray(obj["samples"], dtype=np.float64)
+    rows = _block_rows(obj)
     n = int(rows.shape[0]) if rows.ndim == 2 else 0
     t0 = int(obj["t0_ns"])
     st.count += n
