@@ -1,0 +1,201 @@
+"""Every topic's JSON Schema parses under the rules of Foxglove's JSON Schema reader.
+
+Foxglove and its open-source lineage (foxglove/studio, Lichtblick: ``parseJsonSchema.ts``)
+turn a ``jsonschema`` channel into message datatypes by a walk that fails the whole topic
+("Error in topic") on anything it cannot type. The rules, written here independently of the
+codec so that the test can catch the codec out:
+
+- the root, and every nested object, has ``"type": "object"``; it must list ``properties``
+  (an object typed only by ``additionalProperties`` yields no fields: nothing to plot);
+- a property is typed by one ``type`` string: ``boolean``, ``string`` (no ``contentEncoding``
+  except ``base64``), ``number``, ``integer``, ``object`` (walked again) or ``array``; or by a
+  ``oneOf`` whose alternatives are all numeric ``const`` values (an enumeration);
+- an array's ``items`` is one schema of type ``boolean``, ``string`` (no ``contentEncoding``),
+  ``number``, ``integer`` or ``object`` (walked again): an array of arrays is refused.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from bridges import codec
+from bridges.sinks import McapSink
+from twin.loop import OutputBatch
+from twin.signals import (
+    ACCEL_CHANNELS,
+    SIGNAL_TYPES,
+    AccelBlock,
+    Estimate,
+    SpeedSample,
+    Status,
+    TorqueSample,
+    TruthState,
+    TwinState,
+)
+
+_SCALARS = ("boolean", "string", "number", "integer")
+
+
+class FoxgloveSchemaError(ValueError):
+    pass
+
+
+def foxglove_walk(schema: dict, type_name: str = "root", key_path: tuple[str, ...] = ()
+                  ) -> dict[str, list[tuple[str, str, bool]]]:
+    """The datatypes Foxglove would derive, ``{type name: [(field, type, is_array)]}``;
+    raises :class:`FoxgloveSchemaError` where Foxglove would fail the topic."""
+    if schema.get("type") != "object":
+        raise FoxgloveSchemaError(f"expected type object for {type_name}, got "
+                                  f"{json.dumps(schema.get('type'))}")
+    props = schema.get("properties")
+    if not isinstance(props, dict) or not props:
+        raise FoxgloveSchemaError(f"object {'.'.join(key_path) or type_name} has no properties")
+    types: dict[str, list[tuple[str, str, bool]]] = {}
+    fields: list[tuple[str, str, bool]] = []
+    for name, sub in props.items():
+        where = ".".join((*key_path, name))
+        if isinstance(sub.get("oneOf"), list):
+            if not all(isinstance(alt.get("const"), int | float) for alt in sub["oneOf"]):
+                raise FoxgloveSchemaError(f"{where}: oneOf alternatives must be numbers")
+            fields.append((name, "uint32", False))
+            continue
+        kind = sub.get("type")
+        if kind in _SCALARS:
+            if kind == "string" and sub.get("contentEncoding") not in (None, "base64"):
+                raise FoxgloveSchemaError(f"unsupported contentEncoding in {where}")
+            fields.append((name, kind, False))
+        elif kind == "object":
+            nested = f"{type_name}.{name}"
+            types.update(foxglove_walk(sub, nested, (*key_path, name)))
+            fields.append((name, nested, False))
+        elif kind == "array":
+            items = sub.get("items")
+            item_kind = items.get("type") if isinstance(items, dict) else None
+            if item_kind in _SCALARS:
+                if item_kind == "string" and items.get("contentEncoding") is not None:
+                    raise FoxgloveSchemaError(f"contentEncoding for array item {where}")
+                fields.append((name, item_kind, True))
+            elif item_kind == "object":
+                nested = f"{type_name}.{name}"
+                types.update(foxglove_walk(items, nested, (*key_path, name)))
+                fields.append((name, nested, True))
+            else:
+                raise FoxgloveSchemaError(
+                    f"Unsupported type {json.dumps(item_kind)} for array item {where}")
+        else:
+            raise FoxgloveSchemaError(f"Unsupported type {json.dumps(kind)} for {where}")
+    types[type_name] = fields
+    return types
+
+
+# --------------------------------------------------------------------------- the walk itself
+
+
+def test_the_walk_refuses_what_foxglove_refuses():
+    """The two failures seen in Foxglove on the former schemas, and the other rules."""
+    rows = {"type": "object", "properties": {
+        "samples": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}}}}
+    with pytest.raises(FoxgloveSchemaError, match='Unsupported type "array" for array item '
+                                                  "samples"):
+        foxglove_walk(rows)
+    counts = {"type": "object", "properties": {
+        "rejected_by_reason": {"type": "object", "additionalProperties": {"type": "integer"}}}}
+    with pytest.raises(FoxgloveSchemaError, match="rejected_by_reason has no properties"):
+        foxglove_walk(counts)
+    for bad in ({"type": ["number", "null"]}, {"type": "null"}, {},
+                {"type": "array"}, {"type": "string", "contentEncoding": "gzip"},
+                {"oneOf": [{"const": "a"}]}):
+        with pytest.raises(FoxgloveSchemaError):
+            foxglove_walk({"type": "object", "properties": {"x": bad}})
+    with pytest.raises(FoxgloveSchemaError):
+        foxglove_walk({"type": "array", "items": {"type": "number"}})
+
+
+def test_the_walk_types_what_foxglove_types():
+    schema = {"type": "object", "properties": {
+        "t": {"type": "integer"}, "x": {"type": "number"}, "on": {"type": "boolean"},
+        "v": {"type": "array", "items": {"type": "number"}},
+        "p": {"type": "object", "properties": {"a": {"type": "number"}}},
+        "ps": {"type": "array", "items": {"type": "object", "properties": {
+            "b": {"type": "string"}}}},
+        "e": {"oneOf": [{"const": 0, "title": "A"}, {"const": 1, "title": "B"}]},
+        "blob": {"type": "string", "contentEncoding": "base64"}}}
+    types = foxglove_walk(schema)
+    assert types["root"] == [("t", "integer", False), ("x", "number", False),
+                             ("on", "boolean", False), ("v", "number", True),
+                             ("p", "root.p", False), ("ps", "root.ps", True),
+                             ("e", "uint32", False), ("blob", "string", False)]
+    assert types["root.p"] == [("a", "number", False)]
+    assert types["root.ps"] == [("b", "string", False)]
+
+
+# --------------------------------------------------------------------------- the twin's schemas
+
+
+@pytest.mark.parametrize("kind", SIGNAL_TYPES, ids=lambda k: k.__name__)
+def test_every_topic_schema_parses_in_foxglove(kind):
+    types = foxglove_walk(codec.schema_for(kind), codec.schema_name(kind))
+    top = {name for name, _t, _a in types[codec.schema_name(kind)]}
+    if kind is AccelBlock:
+        # the 10 kHz signal stays plottable: one number array per known channel
+        assert set(ACCEL_CHANNELS) <= top
+        assert all((ch, "number", True) in types[codec.schema_name(kind)]
+                   for ch in ACCEL_CHANNELS)
+    else:
+        assert top == set(codec.schema_for(kind)["properties"])
+
+
+def test_by_reason_counts_are_plottable_per_reason():
+    from twin.loop import LOOP_REASONS
+
+    name = codec.schema_name(Status)
+    types = foxglove_walk(codec.schema_for(Status), name)
+    reasons = {f for f, t, is_array in types[f"{name}.rejected_by_reason"]
+               if t == "integer" and not is_array}
+    assert reasons == set(codec.REASONS) | set(LOOP_REASONS)
+
+
+def _demo_like_batch() -> OutputBatch:
+    """One of every message a `twin demo` writes; inputs decoded from wire payloads, as the
+    live source does (the MCAP sink then writes the received bytes as they are)."""
+    rng = np.random.default_rng(2)
+    block = AccelBlock(10_000_000, 10_000.0, ACCEL_CHANNELS, rng.normal(size=(100, 4)))
+    inputs = [codec.decode(type(s), codec.encode(s)) for s in (
+        SpeedSample(10_000_000, 1000.0, 1.25), TorqueSample(10_000_000, 50.0, -49.0), block,
+        TruthState(10_000_000, 0.1, 1e-5, 0.35, 1.6, 1e-4, 2e-6, 4e8))]
+    state = TwinState(10_000_000, *rng.normal(size=13))
+    est = Estimate(10_000_000, *np.abs(rng.normal(size=13)), health="ok")
+    status = Status(10_000_000, "running", 1.5, 0.01, 12, 3,
+                    {"not_json": 1, "late": 1, "out_of_order": 1})
+    return OutputBatch(inputs=inputs, states=[state], estimates=[est], statuses=[status])
+
+
+def test_an_mcap_written_by_the_sinks_has_only_parseable_schemas(tmp_path):
+    import jsonschema
+
+    path = tmp_path / "twin_demo.mcap"
+    sink = McapSink(path, metadata={"command": "test"})
+    try:
+        sink.write(_demo_like_batch())
+    finally:
+        sink.close()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        schemas = {s.id: s for s in summary.schemas.values()}
+        channels = {c.id: c for c in summary.channels.values()}
+        seen = set()
+        for schema, channel, message in reader.iter_messages():
+            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+            parsed = json.loads(schema.data)
+            foxglove_walk(parsed, schema.name)
+            # and each message is what its schema says (what Foxglove then reads)
+            jsonschema.Draft202012Validator(parsed).validate(json.loads(message.data))
+            seen.add(channel.topic)
+    assert {c.topic for c in channels.values()} == seen
+    assert seen == {codec.mcap_topic(k) for k in SIGNAL_TYPES}
+    assert {s.name for s in schemas.values()} == {codec.schema_name(k) for k in SIGNAL_TYPES}
