@@ -28,8 +28,10 @@ def add_parser(sub) -> None:
     p.add_argument("--rerun-serve", type=int, metavar="PORT", default=None,
                    help="serve a live Rerun stream on 127.0.0.1:PORT (rerun --connect ...)")
     p.add_argument("--state-rate-hz", type=positive_float, default=100.0,
-                   help="rate of twin/state on Zenoh (default 100 Hz; MCAP and Rerun get "
-                        "every state, 1 kHz)")
+                   help="rate of twin/state on Zenoh (default 100 Hz). MCAP and Rerun get "
+                        "every state: with the UKF one per filter cycle, 2-4 ms apart (a cycle "
+                        "ends every 40 samples and at every block end); with --estimator none "
+                        "every 10th accelerometer sample")
     p.add_argument("--stale-after-s", type=positive_float, default=1.0,
                    help="wall time without input before the status says stale_input")
     p.add_argument("--duration-s", type=non_negative_float, default=None,

@@ -17,6 +17,8 @@ codec so that the test can catch the codec out:
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -199,3 +201,66 @@ def test_an_mcap_written_by_the_sinks_has_only_parseable_schemas(tmp_path):
     assert {c.topic for c in channels.values()} == seen
     assert seen == {codec.mcap_topic(k) for k in SIGNAL_TYPES}
     assert {s.name for s in schemas.values()} == {codec.schema_name(k) for k in SIGNAL_TYPES}
+
+
+# --------------------------------------------------------------------------- the shipped layout
+
+LAYOUT = Path(__file__).resolve().parents[3] / "docs" / "foxglove-layout.json"
+
+
+def _panels_in(tree) -> list[str]:
+    if isinstance(tree, str):
+        return [tree]
+    return _panels_in(tree["first"]) + _panels_in(tree["second"])
+
+
+def _script_fields(source: str) -> dict[str, set[str]]:
+    """Field names of the object types a user script declares (``type X = { a: ..; }``)."""
+    out = {}
+    for name, body in re.findall(r"type (\w+) = \{([^}]*)\}", source):
+        out[name] = set(re.findall(r"(\w+)\s*:", body))
+    return out
+
+
+def test_the_shipped_foxglove_layout_plots_fields_that_exist():
+    layout = json.loads(LAYOUT.read_text(encoding="utf-8"))
+    configs = layout["configById"]
+    root = configs[layout["layout"]]
+    used = {layout["layout"]}
+    for tab in root["tabs"]:
+        used.update(_panels_in(tab["layout"]))
+    assert used == set(configs), "every panel is placed, every placed panel is configured"
+    (script,) = layout["userNodes"].values()
+    src = script["sourceCode"]
+    out_topic = re.search(r'export const output = "([^"]+)"', src).group(1)
+    assert re.search(r'export const inputs = \["/twin/estimate"\]', src)
+    types = _script_fields(src)
+    estimate = codec.schema_for(Estimate)["properties"]
+    for m in re.finditer(r"m\.(\w+)", src):  # the script reads fields the estimate has
+        assert m.group(1) in estimate, m.group(1)
+    paths = [p["value"] for cfg in configs.values() for p in cfg.get("paths", [])]
+    assert len(paths) > 15
+    topics = {codec.mcap_topic(k): codec.schema_for(k)["properties"] for k in SIGNAL_TYPES}
+    for value in paths:
+        m = re.fullmatch(r"(/[\w/]+)\.(\w+)(\[:\])?(?:\.(\w+))?", value)
+        assert m, value
+        topic, name, whole_array, sub = m.groups()
+        if topic == out_topic:
+            assert name in types["Output"] and sub in types["Band"], value
+            continue
+        assert topic in topics and name in topics[topic], value
+        prop = topics[topic][name]
+        assert (prop["type"] == "array") == bool(whole_array), value
+        assert sub is None, value
+    plotted = {p.split("[")[0] for p in paths}
+    for ch in ACCEL_CHANNELS:
+        assert f"/sensors/accel.{ch}" in plotted
+    for q in ("center_distance_m", "bearing_clearance_m"):
+        assert {f"{out_topic}.{q}.lo", f"{out_topic}.{q}.hi", f"/truth/state.{q}"} <= plotted
+    assert {"/twin/status.realtime_factor", "/twin/status.lag_s", "/twin/status.rejected"} \
+        <= plotted
+
+
+def test_the_protocol_document_points_to_the_layout():
+    text = (LAYOUT.parent / "protocol.md").read_text(encoding="utf-8")
+    assert "(foxglove-layout.json)" in text
