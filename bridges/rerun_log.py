@@ -14,7 +14,10 @@ Entity tree (``<source>`` is ``twin``, ``truth`` or ``estimate``)::
     /drive/speed, /drive/torque/{input,load}
     /filter/nis, /loop/{realtime_factor,lag_s,accepted,rejected}
     /spectrum/<name>                            bar charts over frequency (Hz)
-    /gears/{pinion,gear,centers,line_of_action} the 2D view
+    /gears/{pinion,gear,centers,names,line_of_action} the 2D view
+
+Each command sends the blueprint of what it logs (:func:`live_blueprint`,
+:func:`simulate_blueprint`, :func:`record_blueprint`), so that no panel stays empty.
 
 ``band_lo``/``band_hi`` are ``estimate -/+ band_sigma * std`` (default 2 sigma, ~95 %).
 """
@@ -23,6 +26,9 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+import subprocess
+import sys
 import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -38,10 +44,15 @@ __all__ = [
     "TIMELINE",
     "RerunLogger",
     "RrdContents",
+    "blueprint_views",
     "default_blueprint",
     "entity_for",
+    "live_blueprint",
+    "optimize_rrd",
     "read_rrd",
     "read_series",
+    "record_blueprint",
+    "simulate_blueprint",
 ]
 
 TIMELINE = "data_time"
@@ -200,6 +211,12 @@ class RerunLogger:
     @property
     def recording(self) -> rr.RecordingStream:
         return self._rec
+
+    def set_blueprint(self, blueprint: rrb.Blueprint) -> None:
+        """Replace the blueprint sent with the recording (a command's own, see
+        :func:`live_blueprint`): it becomes the active and the default one."""
+        self.blueprint = blueprint
+        self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
 
     # -- context manager ---------------------------------------------------------------------
 
@@ -401,6 +418,50 @@ class RerunLogger:
         finally:
             self._rec.reset_time()
 
+    def log_spectra(
+        self,
+        t_ns: int,
+        freqs_hz: np.ndarray,
+        amplitudes: Mapping[str, np.ndarray],
+    ) -> list[str]:
+        """Running spectra at data time ``t_ns``, one bar chart per name under ``/spectrum``.
+
+        The frequency axis and bar widths are logged once, statically, and again only when
+        they change; each call logs only the amplitudes (float32), so that a spectrum a few
+        times a second stays small in the file. Returns the entity paths written.
+        """
+        f = np.asarray(freqs_hz, dtype=np.float64)
+        if f.ndim != 1 or f.size < 2:
+            raise ValueError(f"freqs_hz must be 1-D with at least 2 values, got {f.shape}")
+        axes = getattr(self, "_spectrum_axes", None)
+        if axes is None:
+            axes = self._spectrum_axes = {}
+        written = []
+        self._rec.set_time(TIMELINE, duration=np.timedelta64(int(t_ns), "ns"))
+        try:
+            for j, (name, amps) in enumerate(amplitudes.items()):
+                a = np.asarray(amps, dtype=np.float32)
+                if a.shape != f.shape:
+                    raise ValueError(f"{name}: {a.shape} amplitudes for {f.shape} frequencies")
+                path = name if name.startswith("/") else f"{SPECTRUM_ROOT}/{name}"
+                if path not in axes or not np.array_equal(axes[path], f):
+                    axes[path] = f.copy()
+                    leaf = path.rsplit("/", 1)[-1]
+                    color = (_ACCEL_COLORS[sig.ACCEL_CHANNELS.index(leaf)]
+                             if leaf in sig.ACCEL_CHANNELS else _ACCEL_COLORS[j % 4])
+                    widths = np.diff(f, append=2 * f[-1] - f[-2]).astype(np.float32)
+                    # the axis without values (BarChart.from_fields fails without them)
+                    full = rr.BarChart(np.zeros(f.size, np.float32), abscissa=f,
+                                       widths=widths, color=color)
+                    axis = [b for b in full.as_component_batches()
+                            if "values" not in str(b.component_descriptor())]
+                    self._rec.log(path, axis, static=True)
+                self._rec.log(path, rr.BarChart(a))
+                written.append(path)
+        finally:
+            self._rec.reset_time()
+        return written
+
     def log_gear_view(
         self,
         t_ns: int,
@@ -414,7 +475,11 @@ class RerunLogger:
     ) -> None:
         """The 2D gear view at ``t_ns``: each outline (given in its gear's own frame, centre
         at the origin) rotated by its angle and moved to its centre; centres; line of action
-        (an (N, 2) polyline in the fixed frame). Metres."""
+        (an (N, 2) polyline in the fixed frame). Metres.
+
+        The names of the gears stand outside their outlines, beyond the tip circle, away
+        from the centre labels ``O_p`` and ``O_g`` (a strip's own label would sit at its
+        middle, on top of the centre's)."""
         outlines = []
         for outline, centre, angle in (
             (pinion_outline_xy, pinion_center_xy, pinion_angle_rad),
@@ -427,16 +492,26 @@ class RerunLogger:
             if placed.shape[0] > 1 and not np.array_equal(placed[0], placed[-1]):
                 placed = np.vstack([placed, placed[:1]])  # close the outline
             outlines.append(placed)
+        names_xy = []
+        for placed, centre in ((outlines[0], pinion_center_xy), (outlines[1], gear_center_xy)):
+            c = np.asarray(centre, dtype=np.float64)
+            tip = float(np.hypot(*(placed - c).T).max()) if placed.size else 0.0
+            names_xy.append(c + np.array([0.0, -1.2 * tip]))
         rec = self._rec
         rec.set_time(TIMELINE, duration=np.timedelta64(int(t_ns), "ns"))
         try:
             rec.log(
                 f"{GEARS_ROOT}/pinion",
-                rr.LineStrips2D([outlines[0]], colors=[_COLORS["twin"]], labels=["pinion"]),
+                rr.LineStrips2D([outlines[0]], colors=[_COLORS["twin"]]),
             )
             rec.log(
                 f"{GEARS_ROOT}/gear",
-                rr.LineStrips2D([outlines[1]], colors=[_COLORS["estimate"]], labels=["gear"]),
+                rr.LineStrips2D([outlines[1]], colors=[_COLORS["estimate"]]),
+            )
+            rec.log(
+                f"{GEARS_ROOT}/names",
+                rr.Points2D(np.vstack(names_xy), labels=["pinion", "gear"], radii=[0.0],
+                            colors=[_COLORS["twin"], _COLORS["estimate"]], show_labels=True),
             )
             rec.log(
                 f"{GEARS_ROOT}/centers",
@@ -456,42 +531,56 @@ class RerunLogger:
             rec.reset_time()
 
 
-def default_blueprint() -> rrb.Blueprint:
-    """Views an engineer wants first: the virtual-sensor outputs against truth, the meshing
-    quantities, accelerometers, the spectrum and the 2D gear view."""
+def _ts(origin: str, name: str) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(origin=origin, name=name)
 
-    def ts(origin: str, name: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin=origin, name=name)
 
+def _meshing_views(*, deflection: bool = False, mesh_force: bool = True) -> list:
+    views = [
+        _ts("/meshing/tvms", "Mesh stiffness (N/m)"),
+        _ts("/meshing/dte", "DTE (m)"),
+        _ts("/meshing/half_backlash", "Half backlash (m)"),
+        _ts("/meshing/pressure_angle", "Pressure angle (rad)"),
+        _ts("/meshing/contact_ratio", "Contact ratio"),
+    ]
+    if mesh_force:
+        views.append(_ts("/meshing/mesh_force", "Mesh force (N)"))
+    if deflection:
+        views.append(_ts("/meshing/deflection_angle", "Deflection angle (rad)"))
+    return views
+
+
+def _spectrum_views(names: Iterable[str]) -> list:
+    return [rrb.BarChartView(origin=f"{SPECTRUM_ROOT}/{n}", name=f"Spectrum of {n} (vs Hz)")
+            for n in names]
+
+
+def _gear_view() -> rrb.Spatial2DView:
+    return rrb.Spatial2DView(origin=GEARS_ROOT, name="Gears (centre motion x50)")
+
+
+def live_blueprint(*, estimator: bool = True,
+                   channels: Iterable[str] = sig.ACCEL_CHANNELS) -> rrb.Blueprint:
+    """What the live twin logs (``twin run``, ``demo``, ``replay``): the virtual sensor
+    against truth, the meshing quantities, accelerometers and their running spectra, the
+    drive, the gear view, the loop and (with the UKF) the filter's NIS."""
     estimates = rrb.Vertical(
-        ts("/meshing/center_distance", "Centre distance (m): estimate, band, truth"),
-        ts("/bearing/clearance", "Bearing clearance (m)"),
+        _ts("/meshing/center_distance", "Centre distance (m): twin, estimate, band, truth"),
+        _ts("/bearing/clearance", "Bearing clearance (m): twin, estimate, band, truth"),
         name="Virtual sensor",
     )
-    meshing = rrb.Grid(
-        ts("/meshing/tvms", "Mesh stiffness (N/m)"),
-        ts("/meshing/dte", "DTE (m)"),
-        ts("/meshing/half_backlash", "Half backlash (m)"),
-        ts("/meshing/pressure_angle", "Pressure angle (rad)"),
-        ts("/meshing/contact_ratio", "Contact ratio"),
-        ts("/meshing/mesh_force", "Mesh force (N)"),
-        name="Meshing",
-    )
+    meshing = rrb.Grid(*_meshing_views(), name="Meshing")
     signals = rrb.Vertical(
-        ts(ACCEL_ROOT, "Accelerometers (m/s^2)"),
-        rrb.BarChartView(origin=SPECTRUM_ROOT, name="Spectrum"),
+        _ts(ACCEL_ROOT, "Accelerometers (m/s^2)"),
+        rrb.Grid(*_spectrum_views(channels), name="Spectra"),
+        rrb.Horizontal(_ts("/drive/speed", "Speed (rpm)"), _ts("/drive/torque", "Torques (N m)")),
         name="Signals",
     )
-    gears = rrb.Vertical(
-        rrb.Spatial2DView(origin=GEARS_ROOT, name="Gears"),
-        rrb.Horizontal(
-            ts("/centers", "Gear centres (m)"),
-            ts("/loop", "Loop"),
-            ts("/filter", "Filter NIS"),
-        ),
-        row_shares=[2, 1],
-        name="Gears",
-    )
+    bottom = [_ts("/centers", "Gear centres (m)"), _ts("/loop", "Loop")]
+    if estimator:
+        bottom.append(_ts("/filter", "Filter NIS"))
+    gears = rrb.Vertical(_gear_view(), rrb.Horizontal(*bottom), row_shares=[2, 1],
+                         name="Gears")
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Tabs(estimates, meshing, name="Quantities"),
@@ -499,6 +588,102 @@ def default_blueprint() -> rrb.Blueprint:
         ),
         collapse_panels=False,
     )
+
+
+def default_blueprint() -> rrb.Blueprint:
+    """The live twin's blueprint with the UKF (see :func:`live_blueprint`)."""
+    return live_blueprint()
+
+
+def simulate_blueprint(spectra: Iterable[str] = ("x_p",)) -> rrb.Blueprint:
+    """What ``twin simulate --rrd`` logs: the model's meshing quantities, gear centres,
+    accelerations, the spectrum and the gear view (no estimate, clearance, loop or NIS)."""
+    meshing = rrb.Grid(
+        _ts("/meshing/center_distance", "Centre distance (m)"),
+        *_meshing_views(deflection=True),
+        name="Meshing",
+    )
+    signals = rrb.Vertical(_ts(ACCEL_ROOT, "Accelerations (m/s^2)"), *_spectrum_views(spectra),
+                           name="Signals")
+    gears = rrb.Vertical(_gear_view(), _ts("/centers", "Gear centres (m)"), row_shares=[2, 1],
+                         name="Gears")
+    return rrb.Blueprint(rrb.Horizontal(meshing, rrb.Tabs(signals, gears)),
+                         collapse_panels=False)
+
+
+def record_blueprint() -> rrb.Blueprint:
+    """What ``twin record --rrd`` logs: the plant's true values, its drive and
+    accelerometers, and the gear view."""
+    truth = rrb.Grid(
+        _ts("/meshing/center_distance", "True centre distance (m)"),
+        _ts("/bearing/clearance", "True bearing clearance (m)"),
+        *_meshing_views(mesh_force=False),
+        name="Truth",
+    )
+    signals = rrb.Vertical(
+        _ts(ACCEL_ROOT, "Accelerometers (m/s^2)"),
+        rrb.Horizontal(_ts("/drive/speed", "Speed (rpm)"), _ts("/drive/torque", "Torques (N m)")),
+        name="Signals",
+    )
+    return rrb.Blueprint(rrb.Horizontal(truth, rrb.Tabs(signals, rrb.Vertical(
+        _gear_view(), name="Gears"))), collapse_panels=False)
+
+
+def blueprint_views(blueprint: rrb.Blueprint) -> list[tuple[str, str, str]]:
+    """``(view class, origin, name)`` of every view in a blueprint, depth first."""
+    out: list[tuple[str, str, str]] = []
+
+    def walk(item) -> None:
+        if hasattr(item, "origin"):
+            out.append((type(item).__name__, str(item.origin), str(item.name)))
+            return
+        for child in getattr(item, "contents", None) or []:
+            walk(child)
+
+    walk(blueprint.root_container)
+    return out
+
+
+def _rerun_cli() -> str | None:
+    """The ``rerun`` executable shipped in the rerun-sdk wheel (or on PATH)."""
+    beside = os.path.join(os.path.dirname(sys.executable), "rerun")
+    try:
+        import rerun_cli
+
+        packaged = os.path.join(os.path.dirname(rerun_cli.__file__), "rerun")
+    except ImportError:  # pragma: no cover - the CLI ships with the SDK
+        packaged = ""
+    for cand in (packaged, beside):
+        if cand and os.access(cand, os.X_OK):
+            return cand
+    return shutil.which("rerun")
+
+
+def optimize_rrd(path: str | os.PathLike[str], timeout_s: float = 120.0) -> bool:
+    """Compact a finished ``.rrd`` in place (``rerun rrd optimize``), blueprint included.
+
+    A live run logs a few rows per series every fraction of a second, hence many small
+    chunks; merging them gives the file ``rerun rrd stats`` expects (near its lower bound)
+    and a faster viewer. Returns False, leaving the file as it was, when the CLI is
+    missing or fails.
+    """
+    path = os.fspath(path)
+    cli = _rerun_cli()
+    if cli is None or not os.path.isfile(path):
+        return False
+    tmp = path + ".optimizing"
+    try:
+        done = subprocess.run([cli, "rrd", "optimize", path, "-o", tmp], capture_output=True,
+                              timeout=timeout_s, env={**os.environ, "RUST_LOG": "warn"})
+        if done.returncode != 0 or not os.path.isfile(tmp) or os.path.getsize(tmp) == 0:
+            return False
+        os.replace(tmp, path)
+        return True
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
 
 
 # --------------------------------------------------------------------------------------------

@@ -141,20 +141,43 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
             sinks.append(McapSink(args.mcap, metadata=meta,
                                   attachments={"twin_parameters.json": params.to_json()}))
         if getattr(args, "rrd", None) or serve_port is not None:
-            sinks.append(RerunSink(rrd_path=getattr(args, "rrd", None),
-                                   serve_grpc_port=serve_port))
+            rerun = RerunSink(rrd_path=getattr(args, "rrd", None), serve_grpc_port=serve_port)
+            sinks.append(rerun)
+            sinks.append(live_views(rerun.logger, params, args.estimator))
     except OSError as exc:
         close_sinks(sinks)
         raise CliError(f"cannot open an output file: {exc}") from None
     return sinks
 
 
+def live_views(logger, params: SystemParams, estimator: str):
+    """The gear view and running spectra beside the Rerun sink, and the blueprint of what
+    the live twin logs (the NIS panel only with the UKF)."""
+    from bridges.rerun_log import live_blueprint
+    from twin.model import ACOEF, BCOEF, build_model
+
+    from .views import LiveViews
+
+    logger.set_blueprint(live_blueprint(estimator=estimator == "ukf"))
+    p = build_model(params).P
+    return LiveViews(logger, params, p[ACOEF], p[BCOEF])
+
+
 def close_sinks(sinks: list) -> None:
+    """Close every sink, then compact the .rrd files written (many small chunks otherwise)."""
     for s in sinks:
         try:
             s.close()
         except Exception as exc:  # noqa: BLE001 - close the others anyway
             print(f"warning: closing {type(s).__name__} failed: {exc}", file=sys.stderr)
+    for s in sinks:
+        path = getattr(s, "rrd_path", None)
+        if path and type(s).__name__ == "RerunSink":
+            from bridges.rerun_log import optimize_rrd
+
+            if not optimize_rrd(path):
+                print(f"warning: could not compact {path} (rerun rrd optimize)",
+                      file=sys.stderr)
 
 
 def setup_logging(verbose: bool) -> None:

@@ -276,9 +276,9 @@ def run(args: argparse.Namespace) -> int:
 
     logger = None
     if args.rrd:
-        from bridges.rerun_log import RerunLogger
+        from bridges.rerun_log import RerunLogger, record_blueprint
 
-        logger = RerunLogger(rrd_path=args.rrd,
+        logger = RerunLogger(rrd_path=args.rrd, blueprint=record_blueprint(),
                              recording_id=f"twin-record-{args.profile}-{args.seed}")
     install_signal_handlers()
     counts: dict[str, int] = {}

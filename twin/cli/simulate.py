@@ -126,10 +126,10 @@ def write_outputs(result: SimulationResult, params, args: argparse.Namespace, mo
             for s in twin_states(result, clearance):
                 w.write(s)
     if args.rrd:
-        from bridges.rerun_log import RerunLogger
+        from bridges.rerun_log import RerunLogger, simulate_blueprint
 
         t_ns = np.round(result.t_s * 1e9).astype(np.int64)
-        with RerunLogger(rrd_path=args.rrd) as log:
+        with RerunLogger(rrd_path=args.rrd, blueprint=simulate_blueprint(("x_p",))) as log:
             log.log_batch(t_ns, {f"twin/{k}": result[k] for k in (
                 "center_distance_m", "pressure_angle_rad", "contact_ratio", "half_backlash_m",
                 "dte_m", "mesh_stiffness_N_per_m", "mesh_force_N", "deflection_angle_rad",

@@ -168,6 +168,96 @@ def test_gear_view_and_spectrum(tmp_path):
     np.testing.assert_allclose(strip[-1], strip[0])
     spectra = [b for e, b in contents.chunks if e == "/spectrum/x_p"]
     assert sum(b.num_rows for b in spectra) == 5
+    # the gears' names stand outside their tip circles, not on the centre labels
+    names = [b for e, b in contents.chunks if e == "/gears/names"]
+    pos = np.array(names[-1].column("Points2D:positions")[0].as_py())
+    assert names[-1].column("Points2D:labels")[0].as_py() == ["pinion", "gear"]
+    tip = 0.022
+    assert np.hypot(*pos[0]) >= 1.2 * tip - 1e-9
+    assert np.hypot(*(pos[1] - [0.05, 4e-5])) >= 1.2 * 1.5 * tip - 1e-9
+    assert not any("LineStrips2D:labels" in b.schema.names and
+                   b.column("LineStrips2D:labels").null_count < b.num_rows
+                   for e, b in contents.chunks if e in ("/gears/pinion", "/gears/gear"))
+
+
+def test_running_spectra_log_their_axis_once(tmp_path):
+    path = tmp_path / "sp.rrd"
+    freqs = np.linspace(0.0, 5000.0, 1025)
+    with br.RerunLogger(rrd_path=path) as lg:
+        for k in range(6):
+            amps = {ch: np.full(1025, 0.5 * k + j) for j, ch in enumerate(sig.ACCEL_CHANNELS)}
+            written = lg.log_spectra(500_000_000 * k, freqs, amps)
+        with pytest.raises(ValueError):
+            lg.log_spectra(0, freqs, {"a_xp": np.zeros(3)})
+    assert written == [f"/spectrum/{ch}" for ch in sig.ACCEL_CHANNELS]
+    contents = br.read_rrd(path)
+    assert {f"/spectrum/{ch}" for ch in sig.ACCEL_CHANNELS} <= set(contents.static_entities)
+    for j, ch in enumerate(sig.ACCEL_CHANNELS):
+        chunks = [b for e, b in contents.chunks if e == f"/spectrum/{ch}"]
+        assert sum(b.num_rows for b in chunks) == 6
+        assert all("BarChart:abscissa" not in b.schema.names for b in chunks)  # static only
+        last = max(chunks, key=lambda b: br.chunk_times_ns(b).max())
+        row = int(np.argmax(br.chunk_times_ns(last)))
+        values = np.array(last.column("BarChart:values")[row].as_py()[0]["buffer"])
+        np.testing.assert_array_equal(values, np.full(1025, 2.5 + j, np.float32))
+    static = {e: b for e, b in _static_chunks(path)}
+    axis = static["/spectrum/a_xp"]
+    np.testing.assert_array_equal(axis.column("BarChart:abscissa")[0].as_py()[0]["buffer"],
+                                  freqs)
+
+
+def _static_chunks(path):
+    from rerun.chunk import RrdReader
+
+    for chunk in RrdReader(path).stream().collect().stream():
+        if chunk.is_static:
+            yield chunk.entity_path, chunk.to_record_batch()
+
+
+def test_blueprints_list_their_views():
+    live = {o for _k, o, _n in br.blueprint_views(br.live_blueprint())}
+    assert {"/gears", "/spectrum/a_xp", "/filter", "/loop", "/bearing/clearance"} <= live
+    assert "/filter" not in {o for _k, o, _n in br.blueprint_views(
+        br.live_blueprint(estimator=False))}
+    sim = {o for _k, o, _n in br.blueprint_views(br.simulate_blueprint())}
+    assert "/spectrum/x_p" in sim and not sim & {"/bearing/clearance", "/loop", "/filter"}
+    rec = {o for _k, o, _n in br.blueprint_views(br.record_blueprint())}
+    assert "/gears" in rec and not rec & {"/loop", "/filter", "/centers"}
+    kinds = {k for k, _o, _n in br.blueprint_views(br.live_blueprint())}
+    assert kinds == {"TimeSeriesView", "BarChartView", "Spatial2DView"}
+
+
+def _chunk_count(path) -> int:
+    """Chunks as stored in the file (read_rrd's store would compact them on reading)."""
+    from rerun.chunk import RrdReader
+
+    return len(list(RrdReader(path).stream().to_chunks()))
+
+
+@needs_cli
+def test_optimize_merges_small_chunks_and_keeps_values_and_blueprint(tmp_path):
+    path = tmp_path / "many.rrd"
+    rng = np.random.default_rng(4)
+    with br.RerunLogger(rrd_path=path, recording_id="opt") as lg:
+        for k in range(60):  # what a live sink does: a few rows per series, many times
+            t = np.arange(k * 50, (k + 1) * 50, dtype=np.int64) * 100_000
+            lg.log_batch(t, {"twin/center_distance_m": rng.normal(size=50),
+                             "twin/dte_m": rng.normal(size=50)})
+    before = br.read_series(path)
+    n_before = _chunk_count(path)
+    assert br.optimize_rrd(path)
+    assert _chunk_count(path) <= n_before / 20
+    after = br.read_series(path)
+    assert before.keys() == after.keys()
+    for e in before:
+        np.testing.assert_array_equal(before[e][0], after[e][0])
+        np.testing.assert_array_equal(before[e][1], after[e][1])
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    assert reader.blueprints() and reader.recordings()[0].recording_id == "opt"
+    _verify(path)
+    assert not br.optimize_rrd(tmp_path / "missing.rrd")
 
 
 @needs_cli
