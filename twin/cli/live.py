@@ -142,8 +142,9 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
                                   attachments={"twin_parameters.json": params.to_json()}))
         if getattr(args, "rrd", None) or serve_port is not None:
             rerun = RerunSink(rrd_path=getattr(args, "rrd", None), serve_grpc_port=serve_port)
-            sinks.append(rerun)
+            # the views first: close_sinks stops them before the Rerun sink closes the logger
             sinks.append(live_views(rerun.logger, params, args.estimator))
+            sinks.append(rerun)
     except OSError as exc:
         close_sinks(sinks)
         raise CliError(f"cannot open an output file: {exc}") from None

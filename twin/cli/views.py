@@ -8,7 +8,10 @@ displacements are drawn magnified so that micrometres show.
 
 from __future__ import annotations
 
+import logging
 import math
+import queue
+import threading
 from collections import deque
 from dataclasses import dataclass
 from functools import lru_cache
@@ -85,8 +88,11 @@ class LiveViews:
     else the trapezoid of the speed from data time 0, as the loop does). The vibration angle
     is drawn from the DTE, s ~ dte + (r_bp + r_bg) beta (the tooth error left out: it is
     micro-radians, invisible at this scale). Each spectrum is a Hann-windowed FFT of the last
-    SPECTRUM_WINDOW samples of every channel. All of it costs well under a millisecond per
-    frame, a few frames a second: nothing the loop would notice.
+    SPECTRUM_WINDOW samples of every channel.
+
+    The work runs on a thread of its own: ``write`` only queues the batch, so the loop never
+    waits for an FFT or for Rerun. A full queue (the thread fell far behind) drops batches,
+    counted in :attr:`dropped`. Close it before the Rerun sink that owns the logger.
     """
 
     def __init__(self, logger, params, a_coef: float, b_coef: float, *,
@@ -108,6 +114,10 @@ class LiveViews:
         self._last_spectrum_ns: int | None = None
         self.frames = 0
         self.spectra = 0
+        self.dropped = 0
+        self._q: queue.Queue = queue.Queue(maxsize=1000)
+        self._thread = threading.Thread(target=self._work, name="twin-live-views", daemon=True)
+        self._thread.start()
 
     # -- nominal angle --------------------------------------------------------------------
 
@@ -131,6 +141,26 @@ class LiveViews:
     # -- the sink -------------------------------------------------------------------------
 
     def write(self, batch) -> None:
+        try:
+            self._q.put_nowait(batch)  # the loop makes a new batch for every write
+        except queue.Full:
+            self.dropped += 1
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Draw what is queued, then stop the thread (the logger stays open)."""
+        if self._thread.is_alive():
+            self._q.put(None)
+            self._thread.join(timeout_s)
+
+    def _work(self) -> None:
+        while (batch := self._q.get()) is not None:
+            try:
+                self.process(batch)
+            except Exception:  # noqa: BLE001 - a view must never take the twin down
+                logging.getLogger("twin.views").exception("live view failed; continuing")
+
+    def process(self, batch) -> None:
+        """Update the views from one output batch (on the calling thread)."""
         for s in batch.inputs:
             if isinstance(s, SpeedSample):
                 self._on_speed(s)
@@ -138,9 +168,6 @@ class LiveViews:
                 self._on_block(s)
         for st in batch.states:
             self._on_state(st)
-
-    def close(self) -> None:
-        """Nothing to flush: the Rerun sink that owns the logger closes it."""
 
     def _due(self, last: int | None, t_ns: int, period_ns: int) -> bool:
         return last is None or t_ns < last or t_ns - last >= period_ns
