@@ -682,7 +682,9 @@ def _build_block(plan: _Plan, obj: dict[str, Any]) -> AccelBlock:
         if samples.shape[1] != len(channels):
             raise _fail("bad_shape", LEGACY_SAMPLES_FIELD,
                         f"rows of {samples.shape[1]} values for {len(channels)} channels")
-        return AccelBlock(samples=samples, **values)
+        block = AccelBlock(samples=samples, **values)
+        object.__setattr__(block, _LEGACY, True)  # payload_of writes it in today's layout
+        return block
     for ch in channels:
         if ch not in obj:
             raise _fail("missing_field", ch, "no samples for this channel of channels")
@@ -788,18 +790,21 @@ def decode(kind: type, payload: bytes | bytearray | memoryview) -> Any:
         raise CodecError("not_object", f"expected a JSON object, got {type(obj).__name__}")
     sample = _build(kind, plan, obj)
     # samples are frozen: the bytes they came from stay their exact wire form (see payload_of)
-    object.__setattr__(sample, _WIRE, payload)
+    if not sample.__dict__.get(_LEGACY):
+        object.__setattr__(sample, _WIRE, payload)
     return sample
 
 
 _WIRE = "_wire_payload"
+_LEGACY = "_legacy_layout"
 
 
 def payload_of(sample: Any) -> bytes:
     """The wire form of a sample: the exact payload it was decoded from, or ``encode(sample)``.
 
     A logger of received messages (the MCAP sink) thus writes what arrived, byte for byte,
-    without encoding it again.
+    without encoding it again; except a block that arrived in the former rows layout, which
+    is encoded afresh (bit-exact values), so that a file's messages always match its schema.
     """
     wire = sample.__dict__.get(_WIRE) if hasattr(sample, "__dict__") else None
     return wire if wire is not None else encode(sample)

@@ -410,7 +410,10 @@ def test_former_rows_layout_still_decodes_exactly(backend):
     new = decode(AccelBlock, encode(old))
     _assert_identical(old, new)
     assert b"samples" not in encode(old)
-    assert codec.payload_of(old) == legacy  # what arrived is what a logger writes
+    # a logger writes what arrived, except the former layout: today's, so files match schemas
+    assert codec.payload_of(old) == encode(old)
+    fresh = decode(AccelBlock, encode(old))
+    assert codec.payload_of(fresh) is not None and codec.payload_of(fresh) == encode(old)
 
 
 def test_optional_fields_of_any_scalar_type_are_supported():

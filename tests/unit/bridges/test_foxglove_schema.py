@@ -169,6 +169,11 @@ def _demo_like_batch() -> OutputBatch:
     inputs = [codec.decode(type(s), codec.encode(s)) for s in (
         SpeedSample(10_000_000, 1000.0, 1.25), TorqueSample(10_000_000, 50.0, -49.0), block,
         TruthState(10_000_000, 0.1, 1e-5, 0.35, 1.6, 1e-4, 2e-6, 4e8))]
+    # a block from a recording made before the per-channel layout (samples as rows)
+    rows = rng.normal(size=(100, 4))
+    inputs.append(codec.decode(AccelBlock, json.dumps({
+        "t0_ns": 20_000_000, "rate_hz": 10_000.0, "channels": list(ACCEL_CHANNELS),
+        "samples": rows.tolist()}).encode()))
     state = TwinState(10_000_000, *rng.normal(size=13))
     est = Estimate(10_000_000, *np.abs(rng.normal(size=13)), health="ok")
     status = Status(10_000_000, "running", 1.5, 0.01, 12, 3,
@@ -191,6 +196,7 @@ def test_an_mcap_written_by_the_sinks_has_only_parseable_schemas(tmp_path):
         schemas = {s.id: s for s in summary.schemas.values()}
         channels = {c.id: c for c in summary.channels.values()}
         seen = set()
+        n_blocks = 0
         for schema, channel, message in reader.iter_messages():
             assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
             parsed = json.loads(schema.data)
@@ -198,6 +204,8 @@ def test_an_mcap_written_by_the_sinks_has_only_parseable_schemas(tmp_path):
             # and each message is what its schema says (what Foxglove then reads)
             jsonschema.Draft202012Validator(parsed).validate(json.loads(message.data))
             seen.add(channel.topic)
+            n_blocks += channel.topic == "/sensors/accel"
+    assert n_blocks == 2  # the old-layout block too, written in today's layout
     assert {c.topic for c in channels.values()} == seen
     assert seen == {codec.mcap_topic(k) for k in SIGNAL_TYPES}
     assert {s.name for s in schemas.values()} == {codec.schema_name(k) for k in SIGNAL_TYPES}
