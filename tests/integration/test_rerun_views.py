@@ -102,6 +102,7 @@ def test_record_rrd_fills_its_own_blueprint(tmp_path, capsys):
                      str(tmp_path / "rec.mcap"), "--rrd", str(rrd)]) == 0
     capsys.readouterr()
     assert_every_view_has_data(rrd, br.record_blueprint())
+    assert_compact(rrd)
 
 
 @needs_cli

@@ -310,6 +310,10 @@ def run(args: argparse.Namespace) -> int:
         uninstall_signal_handlers()  # in-process callers get their own handlers back
         if logger is not None:
             logger.close()
+    if args.rrd:
+        from bridges.rerun_log import optimize_rrd
+
+        optimize_rrd(args.rrd)  # merge the batches' small chunks (rerun rrd stats)
     size = os.path.getsize(args.out)
     parts = ", ".join(f"{n} {k}" for k, n in counts.items())
     print(f"twin record: wrote {args.out} ({size} bytes): {args.profile}, "
