@@ -159,7 +159,8 @@ def live_views(logger, params: SystemParams, estimator: str):
 
     from .views import LiveViews
 
-    logger.set_blueprint(live_blueprint(estimator=estimator == "ukf"))
+    if estimator != "ukf":  # the logger starts with the UKF's (default) blueprint
+        logger.set_blueprint(live_blueprint(estimator=False))
     p = build_model(params).P
     return LiveViews(logger, params, p[ACOEF], p[BCOEF])
 

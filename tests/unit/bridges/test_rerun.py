@@ -223,6 +223,8 @@ def test_blueprints_list_their_views():
     assert "/spectrum/x_p" in sim and not sim & {"/bearing/clearance", "/loop", "/filter"}
     rec = {o for _k, o, _n in br.blueprint_views(br.record_blueprint())}
     assert "/gears" in rec and not rec & {"/loop", "/filter", "/centers"}
+    # the logger's default is the live UKF one (the live commands replace it only without UKF)
+    assert br.blueprint_views(br.default_blueprint()) == br.blueprint_views(br.live_blueprint())
     kinds = {k for k, _o, _n in br.blueprint_views(br.live_blueprint())}
     assert kinds == {"TimeSeriesView", "BarChartView", "Spatial2DView"}
 
