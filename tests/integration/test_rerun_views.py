@@ -127,3 +127,14 @@ def test_live_twin_rrd_fills_every_panel_and_is_compact(tmp_path, capsys):
 @pytest.mark.skipif(sys.platform != "linux", reason="uses the rerun CLI binary")
 def test_rerun_cli_is_found():
     assert RERUN is not None and Path(RERUN).exists()
+
+
+@needs_cli
+@pytest.mark.skipif(not RECORDING.exists(), reason="shipped recording missing")
+def test_open_loop_twin_gets_a_blueprint_without_the_filter(tmp_path, capsys):
+    rrd = tmp_path / "open_loop.rrd"
+    assert cli_main(["replay", str(RECORDING), "--estimator", "none", "--rrd", str(rrd)]) == 0
+    capsys.readouterr()
+    blueprint = br.live_blueprint(estimator=False)
+    assert "/filter" not in {o for _k, o, _n in br.blueprint_views(blueprint)}
+    assert_every_view_has_data(rrd, blueprint)
