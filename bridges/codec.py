@@ -142,14 +142,17 @@ _UNIT_OVERRIDES = {
 }
 _DESCRIPTION_OVERRIDES = {
     "t_ns": "Data (source) time of the sample, integer nanoseconds.",
-    "t0_ns": "Data time of the first row of the block, integer nanoseconds.",
-    "rate_hz": "Sample rate; row i is taken at t0_ns + round(i * 1e9 / rate_hz).",
-    "channels": "Channel names, one per column of samples (non-empty, unique).",
+    "t0_ns": "Data time of the block's first sample, integer nanoseconds.",
+    "rate_hz": "Sample rate; sample i (item i of every channel array) is taken at "
+               "t0_ns + round(i * 1e9 / rate_hz).",
+    "channels": "Channel names (non-empty, unique), in order; each names an array of "
+                "samples in the block.",
     "samples": "Accelerations of one channel, one value per sample time: one array per name in "
                "channels, keyed by that name, all of one length.",
     "accepted": "Messages accepted since start.",
     "rejected": "Messages rejected since start.",
-    "rejected_by_reason": "Rejected messages by reason (see the protocol document).",
+    "rejected_by_reason": "Rejected messages by reason (see the protocol document); a reason "
+                          "with no rejection is absent.",
     "speed_rpm": "Speed of the driving gear (pinion).",
     "input_torque_Nm": "Input torque on the driving gear.",
     "load_torque_Nm": "Load torque on the driven gear.",
