@@ -659,17 +659,22 @@ def _rerun_cli() -> str | None:
     return shutil.which("rerun")
 
 
-def optimize_rrd(path: str | os.PathLike[str], timeout_s: float = 120.0) -> bool:
+OPTIMIZE_MAX_BYTES = 256 * 1024**2
+"""Larger files are left as they are by :func:`optimize_rrd` (the CLI holds a file in memory)."""
+
+
+def optimize_rrd(path: str | os.PathLike[str], timeout_s: float = 120.0,
+                 max_bytes: int = OPTIMIZE_MAX_BYTES) -> bool:
     """Compact a finished ``.rrd`` in place (``rerun rrd optimize``), blueprint included.
 
     A live run logs a few rows per series every fraction of a second, hence many small
     chunks; merging them gives the file ``rerun rrd stats`` expects (near its lower bound)
     and a faster viewer. Returns False, leaving the file as it was, when the CLI is
-    missing or fails.
+    missing or fails, or the file is over ``max_bytes``.
     """
     path = os.fspath(path)
     cli = _rerun_cli()
-    if cli is None or not os.path.isfile(path):
+    if cli is None or not os.path.isfile(path) or os.path.getsize(path) > max_bytes:
         return False
     tmp = path + ".optimizing"
     try:

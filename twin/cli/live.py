@@ -178,8 +178,8 @@ def close_sinks(sinks: list) -> None:
             from bridges.rerun_log import optimize_rrd
 
             if not optimize_rrd(path):
-                print(f"warning: could not compact {path} (rerun rrd optimize)",
-                      file=sys.stderr)
+                print(f"note: {path} left as written; `rerun rrd optimize {path} -o OUT` "
+                      "compacts it", file=sys.stderr)
 
 
 def setup_logging(verbose: bool) -> None:

@@ -260,6 +260,8 @@ def test_optimize_merges_small_chunks_and_keeps_values_and_blueprint(tmp_path):
     assert reader.blueprints() and reader.recordings()[0].recording_id == "opt"
     _verify(path)
     assert not br.optimize_rrd(tmp_path / "missing.rrd")
+    size = path.stat().st_size
+    assert not br.optimize_rrd(path, max_bytes=size - 1) and path.stat().st_size == size
 
 
 @needs_cli
