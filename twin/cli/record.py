@@ -301,9 +301,9 @@ def run(args: argparse.Namespace) -> int:
 
     logger = None
     if args.rrd:
-        from bridges.rerun_log import RerunLogger
+        from bridges.rerun_log import RerunLogger, record_blueprint
 
-        logger = RerunLogger(rrd_path=args.rrd,
+        logger = RerunLogger(rrd_path=args.rrd, blueprint=record_blueprint(),
                              recording_id=f"twin-record-{args.profile}-{args.seed}")
     install_signal_handlers()
     counts: dict[str, int] = {}
@@ -339,6 +339,10 @@ def run(args: argparse.Namespace) -> int:
         uninstall_signal_handlers()  # in-process callers get their own handlers back
         if logger is not None:
             logger.close()
+    if args.rrd:
+        from bridges.rerun_log import optimize_rrd
+
+        optimize_rrd(args.rrd)  # merge the batches' small chunks (rerun rrd stats)
     size = os.path.getsize(args.out)
     parts = ", ".join(f"{n} {k}" for k, n in counts.items())
     print(f"twin record: wrote {args.out} ({size} bytes): {args.profile}, "
