@@ -18,7 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import (
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
+from .layout import (
     A_FLANK,
     A_JLO,
     A_NPAIRS,
@@ -30,7 +31,9 @@ from .model import (
     A_ROUT,
     A_VIN,
     A_VOUT,
-    AUTO_FLANK,
+    FLANK_BACK,
+    FLANK_DRIVE,
+    FLANK_NONE,
     N_AUX,
     N_STATE,
     NSEG,
@@ -39,9 +42,9 @@ from .model import (
     SEG_W0,
     SEG_W1,
     ZP,
-    contact_set,
-    rhs,
 )
+from .model import rhs
+from .rhs_kernels import AUTO_FLANK, contact_set
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -74,11 +77,12 @@ def _time_to_zero(p: float, rate: float, min_dt: float) -> float:
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _flank_at(p_drive: float, p_back: float) -> int:
+    """The flank in contact for the drive and back penetrations."""
     if p_drive > 0.0:
-        return 1
+        return FLANK_DRIVE
     if p_back > 0.0:
-        return -1
-    return 0
+        return FLANK_BACK
+    return FLANK_NONE
 
 
 @njit(cache=True, error_model="numpy")

@@ -37,7 +37,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable
 
-from .admission import SeqCounter, entry_fault
+from .admission import LOOP_REASONS, SeqCounter, entry_fault
 from .epoch import Epoch
 from .loop_config import LoopConfig
 from .loop_report import CountersView, LoopCounters, LoopSummary
@@ -67,8 +67,8 @@ from .signals import (
 from .tracking import Tracker, TrackerOutput
 
 # The ports are re-exported for code written before they had a module of their own.
-__all__ = ["INPUT_TYPES", "IterSource", "LoopConfig", "LoopState", "LoopSummary", "OutputBatch",
-           "PacedSource", "Rejection", "Sink", "Source", "SourceEvent", "TwinLoop"]
+__all__ = ["INPUT_TYPES", "LOOP_REASONS", "IterSource", "LoopConfig", "LoopState", "LoopSummary",
+           "OutputBatch", "PacedSource", "Rejection", "Sink", "Source", "SourceEvent", "TwinLoop"]
 
 log = logging.getLogger("twin.loop")
 _ACTIVE = (LoopState.RUNNING, LoopState.BEHIND)

@@ -23,6 +23,9 @@ from collections.abc import Iterable
 from .loop_config import LoopConfig
 from .signals import AccelBlock, LoopState
 
+SHED_REASONS = ("backlog", "queue_full")
+"""Why blocks are shed: the lag passed ``shed_lag_s``, or the queue its bounds."""
+
 
 def blocks_to_shed(pending: Iterable[tuple[AccelBlock, float]], n_pending: int,
                    pending_bytes: int, newest_ns: int, lag_s: float,

@@ -15,6 +15,13 @@ Profiles (drive time t from 0 to the duration T):
 Any profile takes extra ``--load-step T_S:DT_NM`` (repeatable). Step times are rounded to the
 drive's 1 ms sample grid.
 
+Sensor model (:class:`twin.sensors.SensorModel`, all ideal by default): ``--accel-gain``,
+``--accel-bias``, ``--accel-misalignment-deg``, ``--accel-delay-us``, ``--accel-lowpass-hz``
+(``--accel-lowpass-order``), ``--accel-adc-lsb``, ``--accel-adc-range``, ``--accel-housing``,
+or a whole model from ``--sensor-model FILE.json`` (the flags override its fields). A
+non-ideal model is noted in the metadata (``sensor_model``, JSON) and attached as
+``sensor_model.json``; an ideal one leaves the file exactly as before.
+
 Determinism: the same arguments give the same file byte for byte. Nothing in it depends on
 the wall clock or the output path: attachments carry creation time 0 and chunks are closed by
 size only (no timed flush), so a killed ``record`` loses at most its last 128 KiB chunk.
@@ -25,6 +32,7 @@ Accelerometer blocks are logged at their first sample time (``log_time`` = ``t0_
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -35,6 +43,7 @@ import numpy as np
 
 from twin import __version__
 from twin.drives import Drive
+from twin.limits import MAX_SPEED_RPM
 from twin.model import A_ALPHA, A_BETA, A_L, ACOEF, BCOEF
 from twin.params import load_parameters
 from twin.plant import Plant
@@ -43,6 +52,7 @@ from twin.signals import AccelBlock
 from . import CliError
 from .common import Progress, add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
+from .sensor_args import SENSOR_FLAGS, add_sensor_model_args, sensor_model_from_args
 from .views import VIEW_RATE_HZ, GearFrame, log_gear_frames
 
 PROFILES = ("constant", "runup", "steps")
@@ -112,7 +122,8 @@ def add_parser(sub) -> None:
                    help="constant speed, linear run-up over 10-90 %% of the drive, or load "
                         "steps (+100 N m at 1/3, -150 N m at 2/3)")
     p.add_argument("--speed-rpm", type=speed_rpm_type, required=True,
-                   help="driving gear speed (the start speed of a run-up), (0, 20000]")
+                   help="driving gear speed (the start speed of a run-up), "
+                        f"(0, {MAX_SPEED_RPM:g}]")
     p.add_argument("--to-speed-rpm", type=speed_rpm_type, default=None,
                    help="end speed of a run-up (required for --profile runup)")
     p.add_argument("--duration-s", type=positive_float, required=True,
@@ -144,6 +155,7 @@ def add_parser(sub) -> None:
                    help="the plant's largest RK4 step (default 5 us)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
+    add_sensor_model_args(p)
 
 
 def build_drive(args: argparse.Namespace, params) -> Drive:
@@ -197,7 +209,12 @@ def recording_arguments(args: argparse.Namespace) -> dict:
     keep = ("profile", "speed_rpm", "to_speed_rpm", "duration_s", "bearing_clearance_um",
             "seed", "parameters", "settings", "accel_noise_rms", "accel_rate_hz", "load_steps",
             "steady_torque", "settle_s", "max_step_us")
-    return {k: getattr(args, k) for k in keep}
+    out = {k: getattr(args, k) for k in keep}
+    for k in SENSOR_FLAGS:  # only when given: an ideal sensor's file stays as it was
+        value = getattr(args, k, None)
+        if value is not None:
+            out[k] = dataclasses.asdict(value) if k == "accel_housing" else value
+    return out
 
 
 class _GearView:
@@ -238,9 +255,14 @@ def run(args: argparse.Namespace) -> int:
 
     from bridges.mcap_io import McapWriter, install_signal_handlers, uninstall_signal_handlers
 
-    plant = Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
-                  accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
-                  max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s)
+    sensor = sensor_model_from_args(args)
+    try:
+        plant = Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
+                      accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
+                      max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s,
+                      sensor_model=sensor)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     view = _GearView(plant)
     progress = Progress("twin record", enabled=args.progress)
     if args.rrd:
@@ -264,6 +286,9 @@ def run(args: argparse.Namespace) -> int:
         "settle_s": repr(plant.settle_s),
         "parameter_set": params.name,
     }
+    if not sensor.is_ideal:
+        metadata["sensor_model"] = json.dumps(sensor.to_dict(), sort_keys=True)
+        metadata["sensor_fine_steps_per_sample"] = str(plant.fine_steps)
     drive_json = json.dumps({
         "speed_rpm": drive.speed_rpm, "to_speed_rpm": drive.to_speed_rpm,
         "ramp_start_s": drive.ramp_start_s, "ramp_end_s": drive.ramp_end_s,
@@ -276,9 +301,9 @@ def run(args: argparse.Namespace) -> int:
 
     logger = None
     if args.rrd:
-        from bridges.rerun_log import RerunLogger
+        from bridges.rerun_log import RerunLogger, record_blueprint
 
-        logger = RerunLogger(rrd_path=args.rrd,
+        logger = RerunLogger(rrd_path=args.rrd, blueprint=record_blueprint(),
                              recording_id=f"twin-record-{args.profile}-{args.seed}")
     install_signal_handlers()
     counts: dict[str, int] = {}
@@ -289,6 +314,10 @@ def run(args: argparse.Namespace) -> int:
             # creation time 0: nothing in the file depends on when it was written
             writer.add_attachment("true_parameters.json", params.to_json(), create_time_ns=0)
             writer.add_attachment("drive.json", drive_json, create_time_ns=0)
+            if not sensor.is_ideal:
+                writer.add_attachment("sensor_model.json",
+                                      json.dumps(sensor.to_dict(), indent=2, sort_keys=True),
+                                      create_time_ns=0)
             for sample in stream:
                 if isinstance(sample, AccelBlock):
                     writer.write(sample, publish_time_ns=sample.t_end_ns)
@@ -310,11 +339,17 @@ def run(args: argparse.Namespace) -> int:
         uninstall_signal_handlers()  # in-process callers get their own handlers back
         if logger is not None:
             logger.close()
+    if args.rrd:
+        from bridges.rerun_log import optimize_rrd
+
+        optimize_rrd(args.rrd)  # merge the batches' small chunks (rerun rrd stats)
     size = os.path.getsize(args.out)
     parts = ", ".join(f"{n} {k}" for k, n in counts.items())
     print(f"twin record: wrote {args.out} ({size} bytes): {args.profile}, "
           f"{args.duration_s:g} s, true bearing clearance "
-          f"{params.bearing.clearance_m * 1e6:g} um, seed {args.seed}; {parts}")
+          f"{params.bearing.clearance_m * 1e6:g} um, seed {args.seed}; {parts}"
+          + ("" if sensor.is_ideal else
+             f"; non-ideal sensor model, {plant.accelerometer.clipped} readings clipped"))
     if args.rrd:
         print(f"twin record: wrote {args.rrd} ({os.path.getsize(args.rrd)} bytes)")
     return 0
