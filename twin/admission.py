@@ -110,6 +110,12 @@ class TimeWindow:
             return None, False
         return s.item, s.t_ns < t_ns <= s.t_ns + self.window_ns
 
+    def take_suspects(self) -> list[object]:
+        """Every suspect still held, removed (to be judged again in a new epoch)."""
+        out = [s.item for s in self.suspects.values()]
+        self.suspects.clear()
+        return out
+
     def settle_suspects(self) -> tuple[list[object], list[object]]:
         """Decide every suspect still held, when nothing more will come on its stream:
         (confirmed, outliers). A suspect near the newest time of the other streams is

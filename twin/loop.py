@@ -225,12 +225,15 @@ class TwinLoop(CountersView):
 
     def _restart(self, now: float, why: str) -> None:
         self._await_epoch = False
+        suspects = self.epoch.times.take_suspects()  # judged again against the new clock
         self.process(now, final=True)
         log.warning("new epoch: %s; tracker reset", why)
         self.counters.restarts += 1
         self.tracker.reset()
         self.epoch = Epoch(int(self.cfg.max_time_jump_s * 1e9))
         self.state = LoopState.WAITING
+        for item in suspects:
+            self._admit(item, sample_time_ns(item), now)
 
     # -- processing -----------------------------------------------------------------------
 

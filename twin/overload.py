@@ -1,6 +1,7 @@
 """The live loop's overload policy: when it is ``behind``, and which blocks it sheds.
 
-The live twin (``LoopConfig.shed_load``) drains its source on every pass, so the transport
+The live twin (``LoopConfig.shed_load``; ``twin run`` uses an 8 s ``shed_lag_s`` and 1000
+pending blocks, so that a burst is absorbed whole) drains its source on every pass, so the transport
 never waits on it and its lag (the newest data time received minus the model's) is the whole
 backlog, not capped by any queue's depth. Then:
 

@@ -31,6 +31,7 @@ from twin.signals import (
     LoopState,
     SpeedSample,
     TorqueSample,
+    sample_time_ns,
 )
 from twin.simulation import static_equilibrium
 from twin.tracking import OpenLoopTracker
@@ -187,27 +188,30 @@ def test_a_real_jump_of_the_clock_loses_nothing(make_tracker):
 
 
 def test_lag_is_the_backlog_in_data_time_not_a_queue_depth(make_tracker):
-    """A live loop that cannot keep up: its lag is the data time released minus the model's,
-    however deep the backlog (it drains its source always)."""
-    good = drive(200)  # 2 s of data released in 1 s, integrated in 2 s
-    speedup = 2.0
+    """A live loop that cannot keep up: its lag is the newest data time released to it minus
+    the model's, however deep the backlog (it drains its source always)."""
+    good = drive(200)  # 2 s of data released in 1 s, integrated in 2 s or more
+
+    class Released(PacedSource):
+        newest = -1
+
+        def poll(self, max_items):
+            out = super().poll(max_items)
+            for x in out:
+                self.newest = max(self.newest, sample_time_ns(x))
+            return out
+
+    src = Released(IterSource(good), speedup=2.0)
     statuses = []
     loop = TwinLoop(SlowTracker(make_tracker(), 0.010), config=LoopConfig(
         shed_load=True, shed_lag_s=100.0, behind_lag_s=0.3, status_interval_s=0.05,
-        max_busy_s=0.005, max_pending_blocks=10_000))
-    src = PacedSource(IterSource(good), speedup=speedup)
-    t_wall0 = time.monotonic()
-
-    def seen(st):
-        released = min(2.0, (time.monotonic() - t_wall0) * speedup)
-        statuses.append((st, released))
-
-    loop.run(src, on_status=seen)
-    checked = [(st, rel) for st, rel in statuses if st.state == "behind"]
-    assert checked, [st.state for st, _ in statuses]
-    for st, rel in checked:
-        assert st.lag_s == pytest.approx(rel - st.t_ns * 1e-9, abs=0.06)
-    assert max(st.lag_s for st, _ in checked) > 0.8  # 80 blocks queued: no cap in sight
+        max_pending_blocks=10_000))
+    loop.run(src, on_status=lambda st: statuses.append((st, src.newest)))
+    behind = [(st, newest) for st, newest in statuses if st.state == "behind"]
+    assert behind, [st.state for st, _ in statuses]
+    for st, newest in behind:
+        assert st.lag_s == pytest.approx((newest - st.t_ns) * 1e-9, abs=1e-9)
+    assert max(st.lag_s for st, _ in behind) > 0.8  # 80 blocks queued: no cap in sight
 
 
 # ----------------------------------------------------------------------------- overload

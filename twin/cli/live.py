@@ -23,6 +23,10 @@ from .common import add_parameters_arg, positive_float
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``twin run`` listens and ``twin plant`` connects when told nothing (loopback)."""
 ESTIMATORS = ("ukf", "none")
+LIVE_SHED_LAG_S = 8.0
+"""Backlog (data s) above which the live twin sheds blocks."""
+LIVE_MAX_PENDING_BLOCKS = 1000
+"""Pending blocks the live twin holds at most (10 s of 10 ms blocks, about 5 MB)."""
 
 
 # --------------------------------------------------------------------------- shared arguments
@@ -281,9 +285,12 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         zsink = ZenohSink(session, args.prefix, state_rate_hz=args.state_rate_hz)
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)
-        # live: drain always and shed when behind (twin.overload), never block the transport
+        # live: drain always and shed when far behind (twin.overload), so that the transport
+        # never stays blocked (Zenoh closes such a link); a burst of up to LIVE_SHED_LAG_S
+        # of backlog is absorbed without shedding
         cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s,
-                         shed_load=True)
+                         shed_load=True, shed_lag_s=LIVE_SHED_LAG_S,
+                         max_pending_blocks=LIVE_MAX_PENDING_BLOCKS)
         loop = TwinLoop(tracker, sinks, cfg)
         line = status_line or StatusLine(label, args.status_line)
         t_end = None if args.duration_s is None else time.monotonic() + args.duration_s
