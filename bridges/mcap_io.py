@@ -25,10 +25,13 @@ import io
 import json
 import os
 import signal
+import stat
 import struct
 import threading
 import time
+import types
 import warnings
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -51,6 +54,7 @@ __all__ = [
     "NotMcapError",
     "RawMessage",
     "RecoveredFileWarning",
+    "CorruptFileWarning",
     "close_all_writers",
     "install_signal_handlers",
     "is_finished",
@@ -92,8 +96,21 @@ class _FastMessage(Message):
         buf.write(self.data)
 
 
-# mcap.writer.Writer.add_message builds its records from this module-level name
-_mcap_writer.Message = _FastMessage
+class _FastWriter(Writer):
+    """The library's Writer whose ``add_message`` builds :class:`_FastMessage` records.
+
+    ``add_message`` is the library's own code (statistics, chunk indexes and all), bound to a
+    copy of its module's globals in which ``Message`` is the fast record: nothing outside this
+    class changes, and a new release's ``add_message`` is picked up as it is.
+    """
+
+    add_message = types.FunctionType(
+        Writer.add_message.__code__,
+        {**vars(_mcap_writer), "Message": _FastMessage},
+        "add_message",
+        Writer.add_message.__defaults__,
+        Writer.add_message.__closure__,
+    )
 
 
 class NotMcapError(ValueError):
@@ -102,6 +119,11 @@ class NotMcapError(ValueError):
 
 class RecoveredFileWarning(UserWarning):
     """The file was not finished (writer killed, or file cut); messages were recovered."""
+
+
+class CorruptFileWarning(RecoveredFileWarning):
+    """A finished file failed a check (a chunk's CRC, its index): it was read record by record
+    instead, skipping the damaged chunks, and the warning says how many messages were lost."""
 
 
 class MalformedMessageWarning(UserWarning):
@@ -159,7 +181,7 @@ class McapWriter:
         self.path = os.fspath(path)
         self.flush_interval_s = float(flush_interval_s)
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed in finish()
-        self._writer = Writer(
+        self._writer = _FastWriter(
             self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression]
         )
         self._schemas: dict[str, int] = {}
@@ -425,8 +447,15 @@ def uninstall_signal_handlers() -> None:
 
 
 def _check_magic(path: str) -> int:
-    """Raise NotMcapError unless the file starts with the MCAP magic; returns its size."""
-    size = os.path.getsize(path)
+    """Raise NotMcapError unless the path is a regular file that starts with the MCAP magic
+    (a FIFO or a device would block the reader, or never end); returns its size."""
+    st = os.stat(path)  # FileNotFoundError for a missing path
+    if stat.S_ISDIR(st.st_mode):
+        raise NotMcapError(f"{path} is a directory, not an MCAP file")
+    if not stat.S_ISREG(st.st_mode):
+        raise NotMcapError(f"{path} is not a regular file (a FIFO, socket or device): "
+                           "not read")
+    size = st.st_size
     with open(path, "rb") as f:
         head = f.read(len(MAGIC))
     if size == 0:
@@ -456,7 +485,7 @@ def is_finished(path: str | os.PathLike[str]) -> bool:
 
 @dataclass
 class _Scan:
-    """What a linear scan of a (possibly cut) file found."""
+    """What a linear scan of a (possibly cut or damaged) file found."""
 
     messages: list[RawMessage]
     metadata: dict[str, dict[str, str]]
@@ -465,31 +494,46 @@ class _Scan:
     stop_offset: int
     """Byte offset of the first record that could not be read (file size if complete)."""
     reason: str
+    damaged_chunks: int = 0
+    """Chunks skipped because their CRC or compression was broken (their length was sound)."""
+
+
+def _summary_channels(path: str) -> tuple[dict[int, str], dict[int, tuple[str, int]]]:
+    """Schemas and channels from a finished file's summary (empty if it is unreadable), so
+    that a scan that skips a damaged chunk still knows the channels that chunk declared."""
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # noqa: BLE001 - a damaged summary: the scan finds what it can
+        return {}, {}
+    if summary is None:
+        return {}, {}
+    schemas = {k: v.name for k, v in summary.schemas.items()}
+    channels = {k: (v.topic, v.schema_id) for k, v in summary.channels.items()}
+    return schemas, channels
 
 
 def _scan(path: str, want_messages: bool = True) -> _Scan:
-    """Read records one by one until the end of the data section or the first damaged one."""
+    """Read records one by one until the end of the data section or the first damaged
+    record; a chunk whose CRC or compression is broken is skipped and counted (its length is
+    known, so the records after it are still read)."""
     size = _check_magic(path)
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, int]] = {}
+    schemas, channels = _summary_channels(path) if want_messages else ({}, {})
     messages: list[RawMessage] = []
     metadata: dict[str, dict[str, str]] = {}
     attachments: dict[str, bytes] = {}
-
-    def on_message(m: Message) -> None:
-        ch = channels.get(m.channel_id)
-        if ch is None:
-            return
-        messages.append(RawMessage(ch[0], m.log_time, bytes(m.data), schemas.get(ch[1], "")))
+    damaged = 0
 
     def on_record(rec: object) -> None:
         if isinstance(rec, Schema):
             schemas[rec.id] = rec.name
         elif isinstance(rec, Channel):
             channels[rec.id] = (rec.topic, rec.schema_id)
-        elif isinstance(rec, Message):
-            if want_messages:
-                on_message(rec)
+        elif isinstance(rec, Message) and want_messages:
+            ch = channels.get(rec.channel_id)
+            if ch is not None:
+                messages.append(
+                    RawMessage(ch[0], rec.log_time, bytes(rec.data), schemas.get(ch[1], "")))
 
     offset = len(MAGIC)
     reason = "end of file inside the data section"
@@ -512,9 +556,13 @@ def _scan(path: str, want_messages: bool = True) -> _Scan:
             body = f.read(length)
             try:
                 if opcode == Opcode.CHUNK:
-                    chunk = Chunk.read(_ds(body))
-                    # schemas and channels live inside chunks too: always break them up
-                    for rec in breakup_chunk(chunk, validate_crc=True):
+                    try:
+                        # schemas and channels live inside chunks too: always break them up
+                        records = list(breakup_chunk(Chunk.read(_ds(body)), validate_crc=True))
+                    except Exception:  # noqa: BLE001 - CRC mismatch, broken compression
+                        damaged += 1
+                        records = []
+                    for rec in records:
                         on_record(rec)
                 elif opcode == Opcode.MESSAGE:
                     on_record(Message.read(_ds(body), length))
@@ -540,6 +588,7 @@ def _scan(path: str, want_messages: bool = True) -> _Scan:
         complete=complete,
         stop_offset=size if complete else offset,
         reason=reason,
+        damaged_chunks=damaged,
     )
 
 
@@ -557,6 +606,16 @@ def _norm_topics(topics: Iterable[str] | str | None) -> set[str] | None:
     return {t if t.startswith("/") else "/" + t for t in topics}
 
 
+def _summary_message_count(path: str) -> int | None:
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+        return None if summary is None or summary.statistics is None else int(
+            summary.statistics.message_count)
+    except Exception:  # noqa: BLE001 - no trustworthy count
+        return None
+
+
 def read_raw(
     path: str | os.PathLike[str],
     start_ns: int | None = None,
@@ -567,21 +626,41 @@ def read_raw(
     log-time order across topics (file order among equal times).
 
     ``topics`` may be given with or without the leading ``/``. A finished file is read through
-    its index; an unfinished one (writer killed, file cut) is scanned record by record up to
-    the first incomplete record, and a :class:`RecoveredFileWarning` says how much was read.
-    Raises :class:`NotMcapError` for a file that is not MCAP.
+    its index, with every chunk's CRC checked. A file that fails a check (a flipped bit) is
+    read record by record instead, skipping the damaged chunks, and a
+    :class:`CorruptFileWarning` says how many messages were lost; an unfinished one (writer
+    killed, file cut) is scanned up to the first incomplete record, and a
+    :class:`RecoveredFileWarning` says how much was read. Never silently.
+    Raises :class:`NotMcapError` for a file that is not MCAP (or not a regular file).
     """
     path = os.fspath(path)
     wanted = _norm_topics(topics)
+    damage = ""
     if is_finished(path):
         try:
-            yield from _read_indexed(path, start_ns, end_ns, wanted)
+            # read to the end before yielding: a damaged chunk found half-way must not leave
+            # the caller with half the messages and then a second, recovered copy
+            msgs = list(_read_indexed(path, start_ns, end_ns, wanted))
+        except Exception as exc:  # noqa: BLE001 - CRC mismatch, broken index or compression
+            damage = f"{type(exc).__name__}: {exc}"
+        else:
+            yield from msgs
             return
-        except McapError:
-            pass  # a damaged summary: fall back to the linear scan
     scan = _scan(path)
     msgs = scan.messages
-    if not scan.complete:
+    if damage or scan.damaged_chunks:
+        total = _summary_message_count(path) if scan.complete else None
+        lost = "an unknown number of" if total is None else str(max(0, total - len(msgs)))
+        warnings.warn(
+            CorruptFileWarning(
+                f"{path} is damaged ({damage or 'a chunk failed its CRC'}); read record by "
+                f"record: {scan.damaged_chunks} damaged chunk(s) skipped, {len(msgs)} "
+                f"messages recovered, {lost} lost"
+                + ("" if scan.complete else f"; reading stopped at byte {scan.stop_offset}")
+            ),
+            stacklevel=2,
+        )
+    elif not scan.complete:
         last = max((m.log_time_ns for m in msgs), default=None)
         warnings.warn(
             RecoveredFileWarning(
@@ -603,11 +682,30 @@ def read_raw(
     yield from selected
 
 
+def _check_summary_crc(f) -> None:
+    """Check the footer's CRC of the summary section (the mcap reader checks the chunks'
+    CRCs, not this one; a flipped bit in a chunk index would reorder messages silently)."""
+    size = f.seek(0, io.SEEK_END)
+    f.seek(size - len(MAGIC) - _FOOTER_RECORD_SIZE)
+    footer = f.read(_FOOTER_RECORD_SIZE)
+    summary_start, _offsets, crc = struct.unpack_from("<QQI", footer, 9)
+    if crc == 0 or summary_start == 0:
+        return
+    if not len(MAGIC) <= summary_start <= size - len(MAGIC) - _FOOTER_RECORD_SIZE:
+        raise McapError(f"the footer's summary start {summary_start} is outside the file")
+    f.seek(summary_start)
+    covered = f.read(size - len(MAGIC) - 4 - summary_start)
+    if zlib.crc32(covered) != crc:
+        raise McapError("the summary section fails its CRC")
+    f.seek(0)
+
+
 def _read_indexed(
     path: str, start_ns: int | None, end_ns: int | None, wanted: set[str] | None
 ) -> Iterator[RawMessage]:
     with open(path, "rb") as f:
-        reader = make_reader(f)
+        _check_summary_crc(f)
+        reader = make_reader(f, validate_crcs=True)
         kwargs: dict[str, Any] = {"log_time_order": True}
         if start_ns is not None:
             kwargs["starting_at"] = int(start_ns)
@@ -662,8 +760,9 @@ def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
     if is_finished(path):
         try:
             with open(path, "rb") as f:
-                return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
-        except McapError:
+                reader = make_reader(f, validate_crcs=True)
+                return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        except Exception:  # noqa: BLE001 - a damaged summary: scan instead
             pass
     return _scan(path, want_messages=False).metadata
 
@@ -674,7 +773,8 @@ def read_attachments(path: str | os.PathLike[str]) -> dict[str, bytes]:
     if is_finished(path):
         try:
             with open(path, "rb") as f:
-                return {a.name: bytes(a.data) for a in make_reader(f).iter_attachments()}
-        except McapError:
+                reader = make_reader(f, validate_crcs=True)
+                return {a.name: bytes(a.data) for a in reader.iter_attachments()}
+        except Exception:  # noqa: BLE001 - a damaged summary: scan instead
             pass
     return _scan(path, want_messages=False).attachments

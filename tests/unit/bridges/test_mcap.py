@@ -420,28 +420,37 @@ def test_finish_from_another_thread_while_writing(tmp_path):
 
 
 def test_fast_message_records_are_the_librarys_bytes(tmp_path):
-    """bridges.mcap_io writes Message records with one pack; the file must be byte-identical to
-    what the mcap library's own record writer produces."""
+    """bridges.mcap_io writes Message records with one pack, through a Writer subclass; the
+    bytes must be those of the mcap library's own Writer, and the library is left untouched
+    (no process-wide patch)."""
+    import io
+
     import mcap.writer as mw
     from mcap.records import Message
 
-    def write(path):
-        w = bm.McapWriter(path, compression="none", flush_interval_s=1e12)
+    def write(writer_class):
+        out = io.BytesIO()
+        w = writer_class(out, chunk_size=4096)
+        w.start(profile="", library="test")
+        sid = w.register_schema("A", "jsonschema", b"{}")
+        cids = [w.register_channel(t, "json", sid) for t in ("a", "b")]
         for k in range(300):
-            w.write_raw("a" if k % 3 else "b", "A", SCHEMA, _payload(k), 1000 * k + 7,
-                        publish_time_ns=1000 * k + 9)
+            w.add_message(cids[k % 3 == 0], 1000 * k + 7, _payload(k), 1000 * k + 9,
+                          sequence=k)
+            if k % 97 == 0:
+                w.flush()
         w.finish()
-        return path.read_bytes()
+        return out.getvalue()
 
-    fast = write(tmp_path / "fast.mcap")
-    saved = mw.Message
-    mw.Message = Message  # the library's own record class
-    try:
-        stock = write(tmp_path / "stock.mcap")
-    finally:
-        mw.Message = saved
-    assert mw.Message is not Message  # the fast path was in use
-    assert fast == stock
+    assert write(bm._FastWriter) == write(mw.Writer)
+    assert mw.Message is Message  # the library's module is not patched
+    assert mw.Writer.add_message is not bm._FastWriter.add_message
+    # and McapWriter's files are the stock writer's bytes too
+    with bm.McapWriter(tmp_path / "f.mcap", compression="none", flush_interval_s=1e12) as f:
+        for k in range(50):
+            f.write_raw("a", "A", SCHEMA, _payload(k), 1000 * k)
+    assert [m.payload for m in bm.read_raw(tmp_path / "f.mcap")] == [
+        _payload(k) for k in range(50)]
 
 
 def test_decoded_samples_are_logged_as_the_bytes_they_came_from(tmp_path):
