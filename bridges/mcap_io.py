@@ -286,15 +286,28 @@ class McapWriter:
             if time.monotonic() - self._last_flush >= self.flush_interval_s:
                 self._flush_locked()
 
-    def write(self, sample: object, publish_time_ns: int | None = None) -> None:
+    def write(self, sample: object, publish_time_ns: int | None = None, *,
+              log_time_ns: int | None = None) -> None:
         """Write one twin sample (any type of :mod:`twin.signals`) via :mod:`bridges.codec`
-        (a sample that was decoded from a payload is written as that payload)."""
+        (a sample that was decoded from a payload is written as that payload). The log time
+        is the sample's data time unless ``log_time_ns`` is given (an epoch's offset time)."""
         codec = _codec()
         topic, name, schema = _kind_info(type(sample))
         self.write_raw(
-            topic, name, schema, codec.payload_of(sample), sample_time_ns(sample),
-            publish_time_ns
+            topic, name, schema, codec.payload_of(sample),
+            sample_time_ns(sample) if log_time_ns is None else log_time_ns, publish_time_ns
         )
+
+    def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
+        """One more metadata record (e.g. an epoch's description)."""
+        self._check_open()
+        with _WriteGuard(self):
+            self._writer.add_metadata(name, {str(k): str(v) for k, v in metadata.items()})
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the file so far (the chunk in progress not included)."""
+        return 0 if self._finished else self._file.tell()
 
     def write_many(self, samples: Iterable[object]) -> None:
         for s in samples:

@@ -23,6 +23,9 @@ from __future__ import annotations
 
 import math
 import os
+import stat
+import struct
+import tempfile
 import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -38,6 +41,7 @@ __all__ = [
     "TIMELINE",
     "RerunLogger",
     "RrdContents",
+    "RrdError",
     "default_blueprint",
     "entity_for",
     "read_rrd",
@@ -194,6 +198,7 @@ class RerunLogger:
             sinks.append(server)
         self.blueprint = blueprint if blueprint is not None else default_blueprint()
         self._rec.set_sinks(*sinks, default_blueprint=self.blueprint)
+        self._serving = serve_grpc_port is not None
         self._styled: set[str] = set()
         self._closed = False
 
@@ -211,6 +216,25 @@ class RerunLogger:
 
     def flush(self) -> None:
         self._rec.flush()
+
+    def rotate(self, rrd_path: str | os.PathLike[str]) -> None:
+        """Finish the current ``.rrd`` file and go on in a new one (a piece of a split log):
+        the blueprint and the series styles are sent again, so the piece stands alone. Only
+        for a file-only logger (a gRPC server would be restarted)."""
+        if self._serving:
+            raise ValueError("cannot rotate the file of a logger that also serves gRPC")
+        self._rec.flush()
+        self.rrd_path = os.fspath(rrd_path)
+        self._rec.set_sinks(rr.FileSink(self.rrd_path), default_blueprint=self.blueprint)
+        self._styled.clear()
+
+    def log_text(self, entity_path: str, t_ns: int, text: str) -> None:
+        """A text entry (e.g. an epoch's description) at log time ``t_ns``."""
+        self._rec.set_time(TIMELINE, duration=np.timedelta64(int(t_ns), "ns"))
+        try:
+            self._rec.log(entity_path, rr.TextLog(text))
+        finally:
+            self._rec.reset_time()
 
     def close(self) -> None:
         """Flush everything to the sinks and close them (stops the gRPC server). Idempotent."""
@@ -310,8 +334,9 @@ class RerunLogger:
                 written.append(path)
         return written
 
-    def log_samples(self, samples: Iterable[object]) -> list[str]:
-        """Log any mix of twin samples, batched per type (one send_columns per series).
+    def log_samples(self, samples: Iterable[object], time_offset_ns: int = 0) -> list[str]:
+        """Log any mix of twin samples, batched per type (one send_columns per series), at
+        data time plus ``time_offset_ns`` (an epoch's offset, see :mod:`bridges.epochs`).
 
         TwinState -> ``twin/...``, TruthState -> ``truth/...``, Estimate -> ``estimate/...``
         (with bands), Status -> ``/loop/...``, speed and torque -> ``/drive/...``, accelerometer
@@ -331,12 +356,14 @@ class RerunLogger:
         written: list[str] = []
         for kind, items in groups.items():
             if kind is sig.AccelBlock:
-                written += self.log_accel(items)
+                written += self.log_accel(items, time_offset_ns)
                 continue
             if kind not in prefix:
                 raise TypeError(f"cannot log samples of type {kind.__name__}")
             src = prefix[kind]
             t = np.fromiter((s.t_ns for s in items), dtype=np.int64, count=len(items))
+            if time_offset_ns:
+                t += time_offset_ns
             cols: dict[str, np.ndarray] = {}
             for f in sig.field_names(kind):
                 if f == "t_ns":
@@ -352,16 +379,18 @@ class RerunLogger:
             written += self.log_batch(t, cols)
         return written
 
-    def log_accel(self, blocks: sig.AccelBlock | Iterable[sig.AccelBlock]) -> list[str]:
+    def log_accel(self, blocks: sig.AccelBlock | Iterable[sig.AccelBlock],
+                  time_offset_ns: int = 0) -> list[str]:
         """Accelerometer blocks, one series per channel under ``/sensors/accel``, decimated
-        by keeping every k-th sample of each block so that the rate is <= max_accel_rate_hz."""
+        by keeping every k-th sample of each block so that the rate is <= max_accel_rate_hz
+        (times: data time plus ``time_offset_ns``)."""
         if isinstance(blocks, sig.AccelBlock):
             blocks = [blocks]
         times: dict[str, list[np.ndarray]] = {}
         values: dict[str, list[np.ndarray]] = {}
         for b in blocks:
             stride = max(1, math.ceil(b.rate_hz / self.max_accel_rate_hz - 1e-9))
-            t = b.times_ns()[::stride]
+            t = b.times_ns()[::stride] + time_offset_ns
             rows = np.asarray(b.samples, dtype=np.float64)[::stride]
             for j, ch in enumerate(b.channels):
                 times.setdefault(ch, []).append(t)
@@ -522,18 +551,71 @@ class RrdContents:
     recovered: bool
 
 
-def read_rrd(path: str | os.PathLike[str]) -> RrdContents:
-    """Read an ``.rrd`` file headlessly (``rerun.chunk.RrdReader``); works without footer."""
+class RrdError(ValueError):
+    """The file is not a readable ``.rrd`` (not one, or damaged beyond the cut of a write)."""
+
+
+_RRD_FILE_HEADER = 12  # b"RRF2", 4 bytes of version, 4 of options
+_RRD_MESSAGE_HEADER = struct.Struct("<QQ")  # kind, payload length
+
+
+def _complete_prefix(path: str, size: int) -> int:
+    """Bytes of the file up to the end of its last complete message (a writer killed
+    mid-message leaves a cut one)."""
+    offset = _RRD_FILE_HEADER
+    with open(path, "rb") as f:
+        f.seek(offset)
+        while offset + _RRD_MESSAGE_HEADER.size <= size:
+            head = f.read(_RRD_MESSAGE_HEADER.size)
+            _kind, length = _RRD_MESSAGE_HEADER.unpack(head)
+            end = offset + _RRD_MESSAGE_HEADER.size + length
+            if end > size:
+                break
+            f.seek(end)
+            offset = end
+    return offset
+
+
+def _collect(path: str):
     from rerun.chunk import RrdReader
 
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        reader = RrdReader(path)
-        store = reader.stream().collect()
-    recovered = any("footer" in str(w.message).lower() for w in caught)
+        store = RrdReader(path).stream().collect()
+    return store, any("footer" in str(w.message).lower() for w in caught)
+
+
+def _one_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+def read_rrd(path: str | os.PathLike[str]) -> RrdContents:
+    """Read an ``.rrd`` file headlessly (``rerun.chunk.RrdReader``); works without footer,
+    and on a file cut inside a message (a killed writer): then the complete messages before
+    the cut are read (``recovered``). Raises :class:`RrdError` (one line) for a file that is
+    not a readable ``.rrd``, ``FileNotFoundError`` for a missing one."""
+    path = os.fspath(path)
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise RrdError(f"{path} is not a regular file (a directory, FIFO or device): not read")
+    try:
+        store, recovered = _collect(path)
+    except Exception as exc:  # noqa: BLE001 - rerun raises RuntimeError with its reason
+        cut = _complete_prefix(path, st.st_size) if st.st_size > _RRD_FILE_HEADER else 0
+        if not (_RRD_FILE_HEADER < cut < st.st_size):
+            raise RrdError(f"{path} is not a readable .rrd file: {_one_line(exc)}") from None
+        with tempfile.TemporaryDirectory() as tmp:
+            prefix = os.path.join(tmp, "prefix.rrd")
+            with open(path, "rb") as src, open(prefix, "wb") as dst:
+                dst.write(src.read(cut))
+            try:
+                store, _ = _collect(prefix)
+            except Exception:  # noqa: BLE001 - damaged, not only cut
+                raise RrdError(f"{path} is not a readable .rrd file: {_one_line(exc)}"
+                               ) from None
+            recovered = True
+            warnings.warn(f"{path} is cut inside a message: read the first {cut} of "
+                          f"{st.st_size} bytes", stacklevel=2)
     chunks: list[tuple[str, pa.RecordBatch]] = []
     static: list[str] = []
     for chunk in store.stream():

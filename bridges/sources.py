@@ -8,6 +8,7 @@ lost without being counted. The live source also reports the plant's liveliness 
 
 from __future__ import annotations
 
+import bisect
 import os
 import warnings
 from collections.abc import Iterator
@@ -16,7 +17,7 @@ import zenoh
 
 from bridges import codec
 from bridges import zenoh_io as bz
-from bridges.mcap_io import RawMessage, read_raw
+from bridges.mcap_io import RawMessage
 from twin.loop import INPUT_TYPES, Rejection, SourceEvent
 
 INPUT_TOPICS = tuple(k.TOPIC for k in INPUT_TYPES)
@@ -80,33 +81,46 @@ class ZenohSource:
             self._watcher.close()
 
 
-def iter_recording(path: str | os.PathLike[str]) -> Iterator[RawMessage]:
-    """The input messages of a recording (raw payloads), in log-time order."""
+def iter_recording(path: str | os.PathLike[str] | list) -> Iterator[RawMessage]:
+    """The input messages of a recording (raw payloads), in log-time order; a list of paths
+    is the pieces of one split recording (:func:`bridges.pieces.read_pieces`)."""
     from bridges.mcap_io import NotMcapError
+    from bridges.pieces import read_pieces
 
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"no such recording: {os.fspath(path)}")
+    paths = [os.fspath(p) for p in path] if isinstance(path, list) else [os.fspath(path)]
+    for p in paths:
+        if not os.path.exists(p):
+            raise FileNotFoundError(f"no such recording: {p}")
     try:
-        yield from read_raw(path, topics=INPUT_TOPICS)
+        yield from read_pieces(paths, topics=INPUT_TOPICS)
     except NotMcapError:
         raise
     except (OSError, ValueError) as exc:
-        raise NotMcapError(f"{os.fspath(path)}: cannot read it as MCAP: {exc}") from exc
+        raise NotMcapError(f"{', '.join(paths)}: cannot read it as MCAP: {exc}") from exc
 
 
 class McapSource:
     """A recorded drive: its input topics decoded in log-time order; other topics (a twin's
     own outputs in a file written by ``twin run --mcap``) are not read. Warnings of the reader
-    (an unfinished file recovered) are kept in :attr:`warnings` and re-emitted."""
+    (an unfinished file recovered) are kept in :attr:`warnings` and re-emitted. A list of
+    paths is the pieces of one split recording. A recording of several epochs (a plant that
+    restarted, :mod:`bridges.epochs`) gives a plant ``leave`` and ``join`` between them, as
+    live."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = os.fspath(path)
+    def __init__(self, path: str | os.PathLike[str] | list) -> None:
+        from bridges.pieces import epoch_offsets
+
+        self.path = (", ".join(map(os.fspath, path)) if isinstance(path, list)
+                     else os.fspath(path))
         self.warnings: list[str] = []
         self.messages = 0
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            self._msgs = list(iter_recording(self.path))
+            self._msgs = list(iter_recording(path if isinstance(path, list) else self.path))
+            offsets = epoch_offsets(path if isinstance(path, list) else [self.path])
         self._next = 0
+        self._epoch_at = {bisect.bisect_left(self._msgs, off, key=lambda m: m.log_time_ns)
+                          for off in offsets}
         for w in caught:
             self.warnings.append(str(w.message))
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
@@ -116,12 +130,17 @@ class McapSource:
         out: list[object] = []
         if self._done:
             return out
-        chunk = self._msgs[self._next:self._next + max_items]
+        start = self._next
+        chunk = self._msgs[start:start + max_items]
         self._next += len(chunk)
         if self._next >= len(self._msgs):
             self._done = True
         self.messages += len(chunk)
-        return [decode_input(m.topic.lstrip("/"), m.payload) for m in chunk]
+        for i, m in enumerate(chunk):
+            if start + i in self._epoch_at and start + i > 0:
+                out += [SourceEvent("leave", "plant"), SourceEvent("join", "plant")]
+            out.append(decode_input(m.topic.lstrip("/"), m.payload))
+        return out
 
     def time_range_ns(self) -> tuple[int | None, int | None]:
         """Log times of the first and last input message (None, None when there is none)."""

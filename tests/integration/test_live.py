@@ -403,7 +403,7 @@ def test_replay_cli_is_repeatable_and_writes_its_files(tmp_path, capsys):
         assert cli_main(args) == 0
         results.append(json.loads(capsys.readouterr().out))
     for r in results:
-        for k in ("wall_s", "processing_s", "realtime_factor"):
+        for k in ("wall_s", "processing_s", "realtime_factor", "sinks"):
             r.pop(k)
     assert results[0] == results[1]
     r = results[0]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 
 from . import CliError
 from .common import print_json
@@ -12,23 +11,29 @@ from .common import print_json
 def add_parser(sub) -> None:
     p = sub.add_parser("inspect", help="summarise an .mcap or .rrd file headlessly",
                        description="Streams (topics or entities) with message counts, time "
-                                   "range and min/mean/max of every numeric field.")
-    p.add_argument("file", metavar="FILE.mcap|FILE.rrd")
+                                   "range and min/mean/max of every numeric field. A "
+                                   "directory, or several files, are read as the pieces of "
+                                   "one split log (MCAP and RRD pieces apart).")
+    p.add_argument("file", metavar="FILE.mcap|FILE.rrd|DIR", nargs="+")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args: argparse.Namespace) -> int:
-    from bridges.inspection import format_inspection, inspect_file
-    from bridges.mcap_io import NotMcapError
+    from bridges.inspection import format_inspection, inspect_files, kind_of
+    from bridges.pieces import expand_inputs
 
-    if not os.path.exists(args.file):
-        raise CliError(f"no such file: {args.file}")
     try:
-        result = inspect_file(args.file)
-    except NotMcapError as exc:
+        paths = expand_inputs(args.file, (".mcap", ".rrd"))
+        by_kind: dict[str, list[str]] = {}
+        for p in paths:
+            by_kind.setdefault(kind_of(p), []).append(p)
+        results = {kind: inspect_files(ps) for kind, ps in by_kind.items()}
+    except FileNotFoundError as exc:
+        raise CliError(f"no such file: {exc.filename}" if exc.filename else str(exc)) from None
+    except (OSError, ValueError) as exc:  # NotMcapError, RrdError: one line
         raise CliError(str(exc)) from None
     if args.json:
-        print_json(result)
+        print_json(next(iter(results.values())) if len(results) == 1 else results)
     else:
-        print(format_inspection(result))
+        print("\n\n".join(format_inspection(r) for r in results.values()))
     return 0

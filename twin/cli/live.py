@@ -73,12 +73,33 @@ def open_session(config):
         raise CliError(f"cannot open the Zenoh session: {exc}") from None
 
 
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
 def add_loop_args(p: argparse.ArgumentParser) -> None:
     add_parameters_arg(p)
     p.add_argument("--estimator", choices=ESTIMATORS, default="ukf",
                    help="ukf: the virtual sensor (default); none: the model alone, open loop")
     p.add_argument("--mcap", metavar="FILE.mcap", help="log inputs and outputs to MCAP")
     p.add_argument("--rrd", metavar="FILE.rrd", help="log to a Rerun file")
+    g = p.add_argument_group(
+        "long runs", "split the --mcap and --rrd logs into complete files named "
+                     "STEM_ASSET_YYYYmmddTHHMMSSZ_INDEX.EXT (ASSET: the last part of --prefix)")
+    g.add_argument("--split-s", type=positive_float, metavar="S",
+                   help="start a new piece every S seconds of data time")
+    g.add_argument("--split-mb", type=positive_float, metavar="MB",
+                   help="start a new piece once one holds MB megabytes")
+    g.add_argument("--keep-files", type=_positive_int, metavar="N",
+                   help="keep only the newest N pieces of each log (needs a split)")
+    g.add_argument("--keep-hours", type=positive_float, metavar="H",
+                   help="remove pieces finished more than H hours ago (needs a split)")
     p.add_argument("--hold-timeout-s", type=positive_float, default=0.5,
                    help="input silence (wall s) after which a block not yet covered by "
                         "speed/torque samples holds the last values (default 0.5)")
@@ -131,22 +152,54 @@ def warm_up(tracker, params: SystemParams) -> None:
 def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
                serve_port: int | None = None) -> list[Sink]:
     """MCAP and Rerun sinks asked for on the command line (closed by :func:`close_sinks`)."""
+    from bridges.pieces import Retention, SplitPolicy
     from bridges.sinks import McapSink, RerunSink
 
+    split = SplitPolicy(getattr(args, "split_s", None), getattr(args, "split_mb", None))
+    keep = (getattr(args, "keep_files", None), getattr(args, "keep_hours", None))
+    retention = Retention(*keep) if any(k is not None for k in keep) else None
+    if retention is not None and not split.enabled:
+        raise CliError("--keep-files/--keep-hours need --split-s or --split-mb")
+    pieces = {"split": split, "retention": retention, "asset": getattr(args, "prefix", None)}
     sinks: list[Sink] = []
     try:
         if getattr(args, "mcap", None):
             meta = {"command": command, "version": __version__,
                     "estimator": args.estimator, "parameter_set": params.name}
             sinks.append(McapSink(args.mcap, metadata=meta,
-                                  attachments={"twin_parameters.json": params.to_json()}))
+                                  attachments={"twin_parameters.json": params.to_json()},
+                                  **pieces))
         if getattr(args, "rrd", None) or serve_port is not None:
             sinks.append(RerunSink(rrd_path=getattr(args, "rrd", None),
-                                   serve_grpc_port=serve_port))
+                                   serve_grpc_port=serve_port, **pieces))
     except OSError as exc:
         close_sinks(sinks)
         raise CliError(f"cannot open an output file: {exc}") from None
     return sinks
+
+
+def sinks_report(sinks: list) -> dict:
+    """What each sink wrote and shed, by reason, for the summaries (``--json``)."""
+    out: dict = {}
+    for s in sinks:
+        name = {"McapSink": "mcap", "RerunSink": "rerun", "ZenohSink": "zenoh"}.get(
+            type(s).__name__, type(s).__name__)
+        entry: dict = {"dropped_by_reason": dict(getattr(s, "dropped_by_reason", {}))}
+        skipped = getattr(s, "skipped", None)
+        if skipped is not None:
+            entry["skipped_by_reason"] = dict(skipped.by_reason)
+        if hasattr(s, "paths"):
+            entry["files"] = list(s.paths)
+        out[name] = entry
+    return out
+
+
+def warn_shed(label: str, sinks: list) -> None:
+    """One stderr line per sink that shed anything (the counts are in the JSON summary)."""
+    for name, entry in sinks_report(sinks).items():
+        if entry["dropped_by_reason"]:
+            print(f"{label}: warning: the {name} sink shed samples "
+                  f"{entry['dropped_by_reason']} (it could not keep up)", file=sys.stderr)
 
 
 def close_sinks(sinks: list) -> None:
@@ -285,5 +338,6 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         if source is not None:
             source.close()
         close_sinks(sinks)
+        warn_shed(label, [s for s in sinks if type(s).__name__ != "ZenohSink"])
         stop.restore()
         session.close()
