@@ -87,14 +87,14 @@ class Retention:
             raise ValueError(f"keep_hours must be a positive finite number, got "
                              f"{self.keep_hours}")
 
-    def expired(self, finished: Sequence[tuple[str, float]], now_s: float | None = None
-                ) -> list[str]:
+    def expired(self, finished: Sequence[tuple[str, float]], now_s: float | None = None,
+                *, one_open: bool = True) -> list[str]:
         """Paths of ``finished`` pieces (``(path, wall time finished)``, oldest first) to
-        remove, with one more piece (the open one) on disk."""
+        remove, with one more piece (the open one) on disk unless ``one_open`` is False."""
         now_s = time.time() if now_s is None else now_s
         drop: set[str] = set()
         if self.keep_files is not None:
-            excess = len(finished) + 1 - self.keep_files
+            excess = len(finished) + int(one_open) - self.keep_files
             drop.update(p for p, _t in finished[:max(0, excess)])
         if self.keep_hours is not None:
             drop.update(p for p, t in finished if now_s - t > self.keep_hours * 3600.0)

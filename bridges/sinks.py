@@ -6,7 +6,8 @@ thread (a slow subscriber of a BLOCK publisher would otherwise stall the loop, a
 and draining in one thread can deadlock). The MCAP and Rerun sinks encode, compress and write
 on a writer thread each (:mod:`bridges.writer_thread`), behind a queue bounded in samples.
 
-Shedding, when a writer cannot keep up (its queue is full), by a fixed policy:
+Shedding, when a writer cannot keep up (its queue is full) and the sink was made with
+``shed=True`` (the live twin; otherwise the loop waits for the writer), by a fixed policy:
 
 * Rerun frames go first: a frame (what the loop produced in ``flush_interval_s``) that finds
   the Rerun queue full is shed whole, reason ``backlog``. Rerun is a view, not the record.
@@ -146,15 +147,17 @@ class _PieceFiles:
         limit = self.split.split_bytes
         return limit is not None and size_bytes >= limit and not empty
 
-    def finish_current(self) -> list[str]:
-        """Mark the current piece finished; returns the pieces retention removed."""
-        if self.current is None:
-            return []
-        self.finished.append((self.current, time.time()))
-        self.current = None
+    def finish_current(self) -> None:
+        """Mark the current piece finished (its file complete)."""
+        if self.current is not None:
+            self.finished.append((self.current, time.time()))
+            self.current = None
+
+    def prune(self) -> list[str]:
+        """Remove the finished pieces retention no longer keeps; returns them."""
         if self.retention is None:
             return []
-        gone = self.retention.expired(self.finished)
+        gone = self.retention.expired(self.finished, one_open=self.current is not None)
         for p in gone:
             try:
                 os.remove(p)
@@ -233,7 +236,10 @@ class McapSink(_FileSink):
     ``split`` cuts the log into pieces (``retention`` removes old ones), each a complete MCAP
     file with the metadata and attachments; ``asset`` names them (:mod:`bridges.pieces`).
     Epochs get offset log times and one metadata record each (:mod:`bridges.epochs`).
-    ``background=False`` writes on the caller's thread (no queue, nothing shed).
+    ``shed=True`` (the live twin) sheds by the policy of the module docstring when the
+    writer falls behind; by default the loop waits for the writer instead (replay, batch
+    work: nothing is lost, the loop goes at the writer's pace). ``background=False`` writes
+    on the caller's thread.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, metadata: dict[str, str] | None = None,
@@ -241,8 +247,10 @@ class McapSink(_FileSink):
                  include_inputs: bool = True, flush_interval_s: float = 0.5,
                  split: SplitPolicy | None = None, retention: Retention | None = None,
                  asset: str | None = None, queue_items: int = DEFAULT_QUEUE_ITEMS,
-                 stall_timeout_s: float = STALL_TIMEOUT_S, background: bool = True) -> None:
+                 stall_timeout_s: float = STALL_TIMEOUT_S, shed: bool = False,
+                 background: bool = True) -> None:
         self.path = os.fspath(path)
+        self.shed = shed
         self.include_inputs = include_inputs
         self.flush_interval_s = flush_interval_s
         self.stall_timeout_s = float(stall_timeout_s)
@@ -270,6 +278,9 @@ class McapSink(_FileSink):
             self._consume(parts)
             return
         if self._thread.offer(parts, n):
+            return
+        if not self.shed:  # replay and batch work: the loop waits for the writer
+            self._thread.put(parts, n, None)
             return
         # the writer is behind: shed the states (a replay of the inputs recomputes them)
         n_states = sum(len(p.batch.states) for p in parts)
@@ -311,6 +322,7 @@ class McapSink(_FileSink):
         self.writer.finish()
         self._pieces.finish_current()
         self.writer = self._open_piece()
+        self._pieces.prune()
 
     def _consume(self, parts: list[EpochPart]) -> None:
         pieces = self._pieces
@@ -337,6 +349,7 @@ class McapSink(_FileSink):
     def _finish(self) -> None:
         self.writer.finish()
         self._pieces.finish_current()
+        self._pieces.prune()
 
 
 class RerunSink(_FileSink):
@@ -344,14 +357,18 @@ class RerunSink(_FileSink):
     ``flush_interval_s`` of wall time as one frame: one ``send_columns`` per series, on the
     writer thread. ``split``/``retention``/``asset`` cut the file into pieces as for MCAP
     (then a gRPC server is fed by a second recording stream of its own, which is not split).
+    ``shed=True`` (the live twin) sheds frames when the writer is behind; by default the loop
+    waits for it.
     """
 
     def __init__(self, *, rrd_path: str | os.PathLike[str] | None = None,
                  serve_grpc_port: int | None = None, flush_interval_s: float = 0.25,
                  include_inputs: bool = True, split: SplitPolicy | None = None,
                  retention: Retention | None = None, asset: str | None = None,
-                 queue_items: int = DEFAULT_QUEUE_ITEMS, background: bool = True) -> None:
+                 queue_items: int = DEFAULT_QUEUE_ITEMS, shed: bool = False,
+                 background: bool = True) -> None:
         self.flush_interval_s = float(flush_interval_s)
+        self.shed = shed
         self.include_inputs = include_inputs
         splitting = split is not None and split.enabled
         if splitting and rrd_path is None:
@@ -408,6 +425,8 @@ class RerunSink(_FileSink):
         self._buf, self._buf_n = [], 0
         if self._thread is None:
             self._consume(frame)
+        elif not self.shed:
+            self._thread.put(frame, n, None)
         elif not (self._thread.offer(frame, n)
                   or (wait_s > 0 and self._thread.put(frame, n, wait_s))):
             self._shed.add("backlog", n)  # a view, not the record: shed the frame whole
@@ -449,7 +468,8 @@ class RerunSink(_FileSink):
 
     def _rotate(self) -> None:
         self._pieces.finish_current()
-        self.logger.rotate(self._pieces.next_path())
+        self.logger.rotate(self._pieces.next_path())  # flushes the finished piece first
+        self._pieces.prune()
         self.rrd_path = self.logger.rrd_path
         self._piece_empty = True
         self._epochs_here = set()
@@ -470,6 +490,7 @@ class RerunSink(_FileSink):
         finally:
             if self._pieces is not None:
                 self._pieces.finish_current()
+                self._pieces.prune()
 
 
 _STOP = object()

@@ -150,8 +150,9 @@ def warm_up(tracker, params: SystemParams) -> None:
 
 
 def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
-               serve_port: int | None = None) -> list[Sink]:
-    """MCAP and Rerun sinks asked for on the command line (closed by :func:`close_sinks`)."""
+               serve_port: int | None = None, shed: bool = False) -> list[Sink]:
+    """MCAP and Rerun sinks asked for on the command line (closed by :func:`close_sinks`);
+    ``shed``: a live twin's sinks shed load when their writers fall behind (counted)."""
     from bridges.pieces import Retention, SplitPolicy
     from bridges.sinks import McapSink, RerunSink
 
@@ -160,7 +161,8 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
     retention = Retention(*keep) if any(k is not None for k in keep) else None
     if retention is not None and not split.enabled:
         raise CliError("--keep-files/--keep-hours need --split-s or --split-mb")
-    pieces = {"split": split, "retention": retention, "asset": getattr(args, "prefix", None)}
+    pieces = {"split": split, "retention": retention, "asset": getattr(args, "prefix", None),
+              "shed": shed}
     sinks: list[Sink] = []
     try:
         if getattr(args, "mcap", None):
@@ -220,12 +222,17 @@ class StopFlag:
 
     def __init__(self) -> None:
         self.event = threading.Event()
+        self.signum: int | None = None
         self._old: dict[int, object] = {}
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self.signum = signum
+        self.event.set()
 
     def install(self) -> StopFlag:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, lambda *_: self.event.set())
+                self._old[sig] = signal.signal(sig, self._on_signal)
         return self
 
     def restore(self) -> None:
@@ -305,7 +312,7 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     sinks: list = []
     source = None
     try:
-        sinks = file_sinks(args, params, label, getattr(args, "rerun_serve", None))
+        sinks = file_sinks(args, params, label, getattr(args, "rerun_serve", None), shed=True)
         zsink = ZenohSink(session, args.prefix, state_rate_hz=args.state_rate_hz)
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import warnings
 
 from twin.loop import LoopConfig, PacedSource, TwinLoop, summary_dict
@@ -13,6 +14,7 @@ from twin.params import load_parameters
 from . import CliError
 from .common import Progress, positive_float, print_json
 from .live import (
+    StopFlag,
     add_loop_args,
     close_sinks,
     file_sinks,
@@ -28,7 +30,8 @@ def add_parser(sub) -> None:
         "replay", help="run the twin on a recorded drive (MCAP)",
         description="Feed a recording's /drive/*, /sensors/accel and /truth/state to the twin's "
                     "loop, as fast as possible or paced, and report the final estimate (and its "
-                    "error when the recording carries truth).")
+                    "error when the recording carries truth). SIGTERM/SIGINT stop it with the "
+                    "output files finished; exit status 128 + the signal's number.")
     p.add_argument("file", metavar="FILE.mcap|DIR", nargs="+",
                    help="recorded drive (twin record, twin run): a file, or the pieces of a "
                         "split log (a directory, or the files), read as one in order")
@@ -81,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     sinks = file_sinks(args, params, "twin replay")
     loop_src = PacedSource(source, args.speedup) if args.pace else source
     progress = Progress("twin replay", enabled=args.progress)
+    stop = StopFlag().install()  # SIGTERM/SIGINT: stop, drain and finish the files
     try:
         loop = TwinLoop(tracker, sinks, LoopConfig(hold_timeout_s=args.hold_timeout_s))
 
@@ -88,17 +92,22 @@ def run(args: argparse.Namespace) -> int:
             if loop.t_int_ns is not None:
                 progress(min(1.0, max(0.0, (loop.t_int_ns - t_first) / span)))
 
-        summary = loop.run(loop_src, on_status=on_status)
+        summary = loop.run(loop_src, on_status=on_status, should_stop=stop)
         progress.done()
     finally:
         close_sinks(sinks)
+        stop.restore()
+    if stop.signum is not None:
+        print(f"twin replay: stopped by signal {stop.signum}; the files are finished",
+              file=sys.stderr)
     d = summary_dict(summary)
     d["file"] = paths[0] if len(paths) == 1 else paths
     d["sinks"] = sinks_report(sinks)
     d["estimator"] = args.estimator
+    status = 0 if stop.signum is None else 128 + stop.signum
     if args.json:
         print_json(d)
-        return 0
+        return status
     est = d["estimate"] or {}
     print(f"twin replay: {name}: {summary.duration_s:.2f} s of data in "
           f"{summary.wall_s:.2f} s (x{summary.realtime_factor:.1f} real time while computing)")
@@ -120,4 +129,4 @@ def run(args: argparse.Namespace) -> int:
                   f"  wrote {label} {len(files)} pieces, {files[0]} ... {files[-1]}")
         if entry and entry["dropped_by_reason"]:
             print(f"  {label} shed {entry['dropped_by_reason']}")
-    return 0
+    return status
