@@ -11,7 +11,14 @@ from twin.loop import summary_dict
 
 from . import CliError
 from .common import non_negative_float, positive_float, print_json
-from .live import DEFAULT_ENDPOINT, add_loop_args, add_zenoh_args, run_live, setup_logging
+from .live import (
+    DEFAULT_ENDPOINT,
+    add_loop_args,
+    add_zenoh_args,
+    run_live,
+    setup_logging,
+    sinks_report,
+)
 
 # --------------------------------------------------------------------------- command
 
@@ -51,8 +58,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"twin run: ready on {' '.join(eps)}, prefix {args.prefix}, estimator "
               f"{args.estimator}", flush=True)
 
-    summary, _loop = run_live(args, ready=ready)
+    summary, loop = run_live(args, ready=ready)
     d = summary_dict(summary)
+    d["sinks"] = sinks_report(loop.sinks)  # written files, samples shed by reason
     if args.json:
         print_json(d)
     else:
