@@ -9,7 +9,7 @@ keep their data time ``t_ns`` untouched; the log time of epoch ``k`` (MCAP ``log
 ``data_time``) is ``t_ns + offset_k``, where ``offset_0 = 0`` and each later offset starts the
 epoch on the first whole second at least one second after everything logged before. Each
 epoch is also described by a metadata record ``gear_twin_epoch_<k>`` (MCAP) and a text entry
-on ``/loop/epoch`` (Rerun), which give the offset, so that ``t_ns = log_time - offset_k``.
+on ``/epoch`` (Rerun), which give the offset, so that ``t_ns = log_time - offset_k``.
 
 :class:`EpochClock` finds the epochs in the loop's output batches: an accepted input (other
 than truth, as in the loop) whose time is not after the last accepted one of its stream can

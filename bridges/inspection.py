@@ -8,7 +8,10 @@
                         "count": int,
                         "t_first_ns": int | None,
                         "t_last_ns": int | None,
-                        "fields": {field: {"min": x, "mean": x, "max": x}}}}}
+                        "fields": {field: {"min": x, "mean": x, "max": x}},
+                        "skipped": {reason: n}}},   # only if any
+     "files": n,                 # only when several files (pieces) were read as one
+     "notes": [str]}             # the readers' warnings (a damaged file), only if any
 
 MCAP: one stream per topic; ``schema`` is the schema name; fields are the numeric fields of
 the JSON payloads (numbers in a nested object, such as ``rejected_by_reason``, appear as
@@ -21,7 +24,13 @@ RRD: one stream per entity with temporal data; ``schema`` lists its archetypes; 
 number of rows; times are on the ``data_time`` timeline (None for entities not on it); the
 one field, ``value``, summarises the entity's scalars (``Scalars``), if it has any.
 
-Min, max, count and times are exact; means are float sums divided by counts.
+Min, max, count and times are exact; means are float sums divided by counts. Payloads that
+cannot be summarised are counted under ``skipped`` by reason, never raised: ``not_json``
+(including nesting too deep to parse), ``bad_t_ns`` (a time that is not a finite integer in
+int64; the log time is used), ``unrepresentable_number`` (infinite, or an integer too large
+for a float), ``bad_block_time`` (``rate_hz`` not in (0, 1e9], or ``t0_ns`` not a time) and
+``bad_block_samples``. :func:`inspect_files` reads several files (the pieces of a split log)
+as one.
 """
 
 from __future__ import annotations

@@ -54,6 +54,8 @@ DEFAULT_QUEUE_ITEMS = 20_000
 STALL_TIMEOUT_S = 0.25
 """The longest an MCAP sink makes the loop wait for its writer (only when it is stuck)."""
 CLOSE_TIMEOUT_S = 60.0
+EPOCH_ENTITY = "/epoch"
+"""Rerun entity of the text entries that mark each epoch's start."""
 
 
 class _Skips:
@@ -325,23 +327,29 @@ class McapSink(_FileSink):
         self._pieces.prune()
 
     def _consume(self, parts: list[EpochPart]) -> None:
-        pieces = self._pieces
-        for part in parts:
-            epoch = part.epoch
-            offset = epoch.offset_ns
-            for s in part.batch.samples():
-                log_ns = sample_time_ns(s) + offset
-                w = self.writer
-                if pieces.due(log_ns, w.bytes_written, w.message_count == 0):
-                    self._rotate()
-                    w = self.writer
-                if epoch.index not in self._epochs_here:
-                    self._epochs_here.add(epoch.index)
-                    w.add_metadata(epoch_metadata_name(epoch.index), epoch.metadata())
-                try:
-                    w.write(s, log_time_ns=log_ns)
-                except codec.CodecError as exc:
-                    self.skipped.add(s, exc)
+        left = sum(len(p.batch) for p in parts)
+        try:
+            for part in parts:
+                for s in part.batch.samples():
+                    self._write_one(s, part.epoch)
+                    left -= 1
+        except Exception as exc:  # noqa: BLE001 - a failing disk: count what is lost
+            self._shed.add("write_error", left)
+            log.warning("MCAP sink: writing %s failed: %s", self.writer.path, exc)
+
+    def _write_one(self, s: object, epoch) -> None:
+        log_ns = sample_time_ns(s) + epoch.offset_ns
+        w = self.writer
+        if self._pieces.due(log_ns, w.bytes_written, w.message_count == 0):
+            self._rotate()
+            w = self.writer
+        if epoch.index not in self._epochs_here:
+            self._epochs_here.add(epoch.index)
+            w.add_metadata(epoch_metadata_name(epoch.index), epoch.metadata())
+        try:
+            w.write(s, log_time_ns=log_ns)
+        except codec.CodecError as exc:
+            self.skipped.add(s, exc)
 
     def _idle_flush(self) -> None:
         self.writer.flush()
@@ -370,9 +378,8 @@ class RerunSink(_FileSink):
         self.flush_interval_s = float(flush_interval_s)
         self.shed = shed
         self.include_inputs = include_inputs
-        splitting = split is not None and split.enabled
-        if splitting and rrd_path is None:
-            raise ValueError("splitting needs an .rrd path")
+        # only a file is split; a gRPC stream alone has nothing to cut
+        splitting = split is not None and split.enabled and rrd_path is not None
         self._pieces = (_PieceFiles(rrd_path, split, retention, asset)
                         if rrd_path is not None else None)
         recording_id = self._pieces.recording_id if self._pieces else None
@@ -458,7 +465,7 @@ class RerunSink(_FileSink):
             if logger is None:
                 continue
             if epoch.index not in self._epochs_here:
-                logger.log_text("/loop/epoch", epoch.offset_ns,
+                logger.log_text(EPOCH_ENTITY, epoch.offset_ns,
                                 f"epoch {epoch.index}: log time = t_ns + {epoch.offset_ns} ns "
                                 f"(started {epoch.started_utc})")
             logger.log_samples(samples, time_offset_ns=epoch.offset_ns)

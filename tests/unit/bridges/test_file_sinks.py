@@ -294,7 +294,7 @@ def test_a_plant_restart_is_a_new_epoch_in_mcap_and_rrd(tracker_factory, tmp_pat
     assert t_speed.min() == 0 and t_speed.max() == offset + 1_000_000_000
     assert not np.any((t_speed > 1_000_000_000) & (t_speed < offset))
     contents = read_rrd(rrd.paths[0])
-    assert sum(1 for e, _b in contents.chunks if e == "/loop/epoch") >= 1
+    assert sum(1 for e, _b in contents.chunks if e == "/epoch") >= 1
     # a replay of the file sees the restart as live did, and gives the same states
     again = ListSink()
     s2 = TwinLoop(tracker_factory(), [again]).run(McapSource(mcap.paths[0]))
