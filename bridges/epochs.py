@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 
 from twin.loop import OutputBatch
-from twin.signals import TruthState, sample_time_ns
+from twin.signals import AccelBlock, TruthState
 
 __all__ = ["EPOCH_GAP_NS", "Epoch", "EpochClock", "EpochPart", "epoch_metadata_name"]
 
@@ -94,37 +94,57 @@ class EpochClock:
         return epoch
 
     def split(self, batch: OutputBatch) -> list[EpochPart]:
-        """The batch cut into its epochs, oldest first (usually one part)."""
-        parts: dict[int, EpochPart] = {}
+        """The batch cut into its epochs, oldest first (usually one part). Runs on the loop's
+        thread for every batch, so it slices lists rather than moving samples one by one."""
+        parts: dict[int, OutputBatch] = {}
 
         def part(index: int) -> OutputBatch:
             p = parts.get(index)
             if p is None:
-                p = parts[index] = EpochPart(self.epochs[index])
-            return p.batch
+                p = parts[index] = OutputBatch()
+            return p
 
-        for s in batch.inputs:
-            kind, t = type(s), sample_time_ns(s)
-            last = self._last_in.get(kind)
+        ins = batch.inputs
+        cur = len(self.epochs) - 1
+        off = self.epochs[cur].offset_ns
+        last_in = self._last_in
+        max_log = self.max_log_ns
+        start = 0
+        for i, s in enumerate(ins):
+            kind = type(s)
+            t = s.t0_ns if kind is AccelBlock else s.t_ns
+            last = last_in.get(kind)
             if last is not None and t <= last and kind is not TruthState:
-                self._start_epoch(t)
-            elif self.current.first_t_ns is None:
-                self.epochs[-1] = Epoch(self.current.index, self.current.offset_ns, t,
-                                        self.current.started_utc)
-            self._last_in[kind] = t
-            self.max_log_ns = max(self.max_log_ns, t + self.current.offset_ns)
-            part(self.current.index).inputs.append(s)
+                if i > start:
+                    part(cur).inputs.extend(ins[start:i])
+                self.max_log_ns = max_log
+                epoch = self._start_epoch(t)
+                cur, off, start = epoch.index, epoch.offset_ns, i
+            elif self.epochs[cur].first_t_ns is None:
+                e = self.epochs[cur]
+                self.epochs[cur] = Epoch(e.index, e.offset_ns, t, e.started_utc)
+            last_in[kind] = t
+            if t + off > max_log:
+                max_log = t + off
+        if len(ins) > start:
+            part(cur).inputs.extend(ins[start:])
         for name in _OUTPUT_LISTS:
-            for s in getattr(batch, name):
-                t = sample_time_ns(s)
-                last = self._last_out.get(name)
-                if last is not None and t < last:
-                    self._out_epoch[name] = self.current.index
-                self._last_out[name] = t
-                index = self._out_epoch[name]
-                self.max_log_ns = max(self.max_log_ns, t + self.epochs[index].offset_ns)
-                getattr(part(index), name).append(s)
-        if parts:  # keep the first-input time of the epoch current in the parts
-            for p in parts.values():
-                p.epoch = self.epochs[p.epoch.index]
-        return [parts[k] for k in sorted(parts)]
+            items = getattr(batch, name)
+            if not items:
+                continue
+            index = self._out_epoch[name]
+            last = self._last_out.get(name)
+            start = 0
+            for i, s in enumerate(items):
+                t = s.t_ns
+                if last is not None and t < last and index != cur:
+                    if i > start:
+                        getattr(part(index), name).extend(items[start:i])
+                    index, start = cur, i
+                last = t
+            getattr(part(index), name).extend(items[start:])
+            self._out_epoch[name] = index
+            self._last_out[name] = last
+            max_log = max(max_log, last + self.epochs[index].offset_ns)
+        self.max_log_ns = max_log
+        return [EpochPart(self.epochs[k], parts[k]) for k in sorted(parts)]
