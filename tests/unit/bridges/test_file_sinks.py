@@ -8,6 +8,7 @@ import os
 import re
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -327,3 +328,22 @@ def test_epoch_clock_cuts_a_batch_at_the_restart():
     (p,) = clock.split(OutputBatch(inputs=[SpeedSample(1_000_000, 1.0)],
                                    states=[TwinState(60_000, *([0.0] * 13))]))
     assert p.epoch.index == 1 and len(clock.epochs) == 2
+
+
+def test_an_idle_writer_flushes_so_a_kill_loses_nothing_written(tmp_path):
+    sink = McapSink(tmp_path / "idle.mcap", flush_interval_s=0.1)
+    try:
+        for b in _batches(3):
+            sink.write(b)
+        t_end = time.monotonic() + 10
+        while time.monotonic() < t_end:  # no more data comes; the writer flushes by itself
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", bm.RecoveredFileWarning)
+                got = list(bm.read_raw(sink.paths[0]))  # read as a killed writer's file
+            if len(got) == 3 * 200:
+                break
+            time.sleep(0.05)
+        assert len(got) == 3 * 200 and not bm.is_finished(sink.paths[0])
+    finally:
+        sink.close()
+    assert bm.is_finished(sink.paths[0])
