@@ -146,12 +146,24 @@ def _time_ns(v: Any) -> int | None:
 
 
 def _is_block(obj: dict) -> bool:
+    channels = obj.get("channels")
     return (
-        isinstance(obj.get("samples"), list)
-        and isinstance(obj.get("channels"), list)
+        isinstance(channels, list)
+        and (isinstance(obj.get("samples"), list)  # the former rows layout
+             or all(isinstance(obj.get(str(c)), list) for c in channels))
         and _is_number(obj.get("rate_hz"))
         and _is_number(obj.get("t0_ns"))
     )
+
+
+def _block_rows(obj: dict) -> np.ndarray:
+    """(n, channels): from one array per channel, or from the former ``samples`` rows."""
+    if "samples" in obj:
+        return np.asarray(obj["samples"], dtype=np.float64)
+    cols = [np.asarray(obj[str(c)], dtype=np.float64) for c in obj["channels"]]
+    if not cols or len({c.shape for c in cols}) != 1 or cols[0].ndim != 1:
+        return np.empty((0, 0))
+    return np.column_stack(cols)
 
 
 def _add_block(st: _Stream, obj: dict) -> None:
@@ -160,7 +172,7 @@ def _add_block(st: _Stream, obj: dict) -> None:
         st.skip("bad_block_time")  # rate_hz 0 or not finite, t0_ns out of range
         return
     try:
-        rows = np.asarray(obj["samples"], dtype=np.float64)
+        rows = _block_rows(obj)
     except (ValueError, TypeError, OverflowError):
         st.skip("bad_block_samples")
         return

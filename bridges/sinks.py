@@ -393,6 +393,7 @@ class RerunSink(_FileSink):
         self.grpc_url = (self._live or self.logger).grpc_url
         self.written = 0
         self._piece_empty = True
+        self._to_compact: list[str | None] = []
         self._epochs_here: set[int] = set()
         self._buf: list[EpochPart] = []
         self._buf_n = 0
@@ -474,10 +475,23 @@ class RerunSink(_FileSink):
         self.written += len(samples)
 
     def _rotate(self) -> None:
+        finished = self._pieces.current
         self._pieces.finish_current()
         self.logger.rotate(self._pieces.next_path())  # flushes the finished piece first
+        self._compact_pending()
+        self._to_compact.append(finished)
         self._pieces.prune()
         self.rrd_path = self.logger.rrd_path
+
+    def _compact_pending(self) -> None:
+        """Compact the pieces finished before the last one (``rerun rrd optimize``, on the
+        writer thread), so a split log's pieces come out near the chunk bound one by one."""
+        from bridges.rerun_log import optimize_rrd
+
+        for path in self._to_compact:
+            if path is not None and os.path.exists(path):
+                optimize_rrd(path)
+        self._to_compact = []
         self._piece_empty = True
         self._epochs_here = set()
 
@@ -496,8 +510,12 @@ class RerunSink(_FileSink):
                     logger.close()
         finally:
             if self._pieces is not None:
+                last = self._pieces.current
                 self._pieces.finish_current()
                 self._pieces.prune()
+                if self.split:
+                    self._to_compact.append(last)
+                    self._compact_pending()
 
 
 _STOP = object()

@@ -172,8 +172,11 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
                                   attachments={"twin_parameters.json": params.to_json()},
                                   **pieces))
         if getattr(args, "rrd", None) or serve_port is not None:
-            sinks.append(RerunSink(rrd_path=getattr(args, "rrd", None),
-                                   serve_grpc_port=serve_port, **pieces))
+            rerun = RerunSink(rrd_path=getattr(args, "rrd", None), serve_grpc_port=serve_port,
+                              **pieces)
+            # the views first: close_sinks stops them before the Rerun sink closes the logger
+            sinks.append(live_views(rerun.logger, params, args.estimator))
+            sinks.append(rerun)
     except OSError as exc:
         close_sinks(sinks)
         raise CliError(f"cannot open an output file: {exc}") from None
@@ -204,12 +207,36 @@ def warn_shed(label: str, sinks: list) -> None:
                   f"{entry['dropped_by_reason']} (it could not keep up)", file=sys.stderr)
 
 
+def live_views(logger, params: SystemParams, estimator: str):
+    """The gear view and running spectra beside the Rerun sink, and the blueprint of what
+    the live twin logs (the NIS panel only with the UKF)."""
+    from bridges.rerun_log import live_blueprint
+    from twin.model import ACOEF, BCOEF, build_model
+
+    from .views import LiveViews
+
+    if estimator != "ukf":  # the logger starts with the UKF's (default) blueprint
+        logger.set_blueprint(live_blueprint(estimator=False))
+    p = build_model(params).P
+    return LiveViews(logger, params, p[ACOEF], p[BCOEF])
+
+
 def close_sinks(sinks: list) -> None:
+    """Close every sink, then compact the .rrd files written (many small chunks otherwise)."""
     for s in sinks:
         try:
             s.close()
         except Exception as exc:  # noqa: BLE001 - close the others anyway
             print(f"warning: closing {type(s).__name__} failed: {exc}", file=sys.stderr)
+    for s in sinks:
+        path = getattr(s, "rrd_path", None)
+        # a split log's pieces are compacted by the sink itself, one by one as they finish
+        if path and type(s).__name__ == "RerunSink" and not getattr(s, "split", False):
+            from bridges.rerun_log import optimize_rrd
+
+            if not optimize_rrd(path):
+                print(f"note: {path} left as written; `rerun rrd optimize {path} -o OUT` "
+                      "compacts it", file=sys.stderr)
 
 
 def setup_logging(verbose: bool) -> None:
