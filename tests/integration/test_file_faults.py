@@ -236,6 +236,17 @@ def test_a_fifo_as_input_is_refused_not_waited_on(command, tmp_path):
 # --------------------------------------------------------------------------- SIGTERM
 
 
+def _decoded(m: bm.RawMessage) -> tuple:
+    """A message by its meaning (a twin rewrites old-layout blocks in the current layout)."""
+    from bridges import codec
+    from twin.signals import AccelBlock
+
+    s = codec.decode(codec.TOPIC_KINDS[m.topic.lstrip("/")], m.payload)
+    if isinstance(s, AccelBlock):
+        s = (s.t0_ns, s.rate_hz, tuple(s.channels), s.samples.tobytes())
+    return (m.topic, m.log_time_ns, s)
+
+
 @needs_recording
 def test_sigterm_during_a_split_replay_leaves_every_piece_finished(tmp_path):
     out = tmp_path / "logs"
@@ -262,9 +273,8 @@ def test_sigterm_during_a_split_replay_leaves_every_piece_finished(tmp_path):
     assert all(bm.is_finished(p) for p in pieces)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no recovery needed anywhere
-        got = [(m.topic, m.log_time_ns, m.payload)
-               for m in read_pieces(pieces, topics=INPUTS)]
-    want = [(m.topic, m.log_time_ns, m.payload) for m in bm.read_raw(RECORDING)]
+        got = [_decoded(m) for m in read_pieces(pieces, topics=INPUTS)]
+    want = [_decoded(m) for m in bm.read_raw(RECORDING)]
     # what the twin accepted before the signal, written whole: a prefix of the drive, in
     # log-time order (the last instant may be cut between topics)
     assert got and set(got) <= set(want)
