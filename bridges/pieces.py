@@ -17,6 +17,7 @@ pieces of the run: never the piece being written.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import time
@@ -140,7 +141,7 @@ def expand_inputs(paths: Iterable[str | os.PathLike[str]], exts: tuple[str, ...]
     for p in paths:
         p = os.fspath(p)
         if not os.path.lexists(p):
-            raise FileNotFoundError(f"no such file or directory: {p}")
+            raise FileNotFoundError(errno.ENOENT, "no such file or directory", p)
         if os.path.isdir(p):
             found = sorted((os.path.join(p, n) for n in os.listdir(p)
                             if n.lower().endswith(exts)

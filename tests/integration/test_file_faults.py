@@ -209,7 +209,8 @@ def test_directories_and_missing_paths_give_one_line_errors(tmp_path, capsys):
         assert cli_main([command, str(empty)]) == 2
         assert "without any" in _one_line_error(capsys, command)
         assert cli_main([command, str(tmp_path / "missing.mcap")]) == 2
-        assert "no such file" in _one_line_error(capsys, command)
+        assert ("no such recording" if command == "replay" else "no such file") in (
+            _one_line_error(capsys, command))
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap at all")
     assert cli_main(["replay", str(junk)]) == 2

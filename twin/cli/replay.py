@@ -59,7 +59,9 @@ def _expand(inputs: list[str]) -> list[str]:
 
     try:
         return expand_inputs(inputs, (".mcap",))
-    except (FileNotFoundError, ValueError) as exc:
+    except FileNotFoundError as exc:
+        raise CliError(f"no such recording: {exc.filename}") from None
+    except ValueError as exc:
         raise CliError(str(exc)) from None
 
 
