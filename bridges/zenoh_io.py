@@ -116,6 +116,29 @@ def make_config(
     return config
 
 
+def config_endpoints(config: zenoh.Config, which: str) -> list[str]:
+    """The ``listen`` or ``connect`` endpoints a config gives its own mode (a config file may
+    give one list per mode); strategy groups are flattened to their locators."""
+    if which not in ("listen", "connect"):
+        raise ValueError(f"which must be listen or connect, got {which!r}")
+    value = json.loads(config.get_json(f"{which}/endpoints") or "[]")
+    if isinstance(value, dict):
+        mode = json.loads(config.get_json("mode") or "null") or "peer"
+        value = value.get(mode, [])
+    out: list[str] = []
+    for item in value or []:
+        if isinstance(item, str):
+            out.append(item)
+        elif isinstance(item, dict):
+            out.extend(str(e) for e in item.get("locators", []))
+    return out
+
+
+def uses_password(config: zenoh.Config) -> bool:
+    """Whether the config sets a user/password for this side (``transport/auth/usrpwd``)."""
+    return json.loads(config.get_json("transport/auth/usrpwd/user") or "null") is not None
+
+
 @contextmanager
 def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
     """Open a session and always close it (a callback left declared at exit hangs Python)."""

@@ -1,15 +1,106 @@
-"""Helpers shared by the subcommands: argument types, progress bar, JSON output."""
+"""Helpers shared by the subcommands: argument types, output paths, progress bar, JSON output."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
+
+from . import CliError
+
+INTERRUPT_EPILOG = ("SIGINT (Ctrl-C) stops it cleanly, files finished, with exit status 130 "
+                    "(SIGTERM likewise, with 143).")
+"""The --help epilog of every long-running command."""
+EXIT_INTERRUPTED = 130
+"""Exit status after SIGINT/SIGTERM (128 + SIGINT, the shell's convention)."""
+
+
+@dataclass
+class CliOptions:
+    """Options shared by every command (set by :func:`twin.cli.main`)."""
+
+    verbose: bool = False
+    quiet: bool = False
+    """No progress bars, status lines or informational prints; errors and warnings stay."""
+    capture_zenoh_log: bool = False
+    """Read Zenoh's log to explain refused connections (a command-line process only)."""
+
+
+OPTIONS = CliOptions()
+
+
+class Interrupted(Exception):
+    """A command stopped by SIGINT/SIGTERM after finishing its files (exit status 130)."""
+
+
+def bounded_float(low: float, high: float, *, low_inclusive: bool = False,
+                  unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a finite number in (low, high] (or [low, high])."""
+    opening = "[" if low_inclusive else "("
+    span = f"{opening}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        above_low = v >= low if low_inclusive else v > low
+        if not (math.isfinite(v) and above_low and v <= high):
+            raise argparse.ArgumentTypeError(f"must be in {span}, got {text!r}")
+        return v
+
+    parse.__name__ = f"number in {span}"
+    return parse
+
+
+def check_output_path(path: str | os.PathLike[str] | None, option: str) -> None:
+    """Fail up front, as one line (:class:`CliError`, exit status 2), if ``path`` cannot be
+    written: its directory is missing, it is a directory, or opening it for writing fails.
+
+    A file that does not exist yet is created and removed again, so that a permission, a
+    read-only file system or a special directory (``/proc``) is caught before any work.
+    """
+    if path is None or path == "":
+        return
+    p = os.fspath(path)
+    parent = os.path.dirname(os.path.abspath(p))
+    if not os.path.isdir(parent):
+        raise CliError(f"{option} {p}: directory {parent} does not exist")
+    if os.path.isdir(p):
+        raise CliError(f"{option} {p}: is a directory, not a file")
+    existed = os.path.exists(p)
+    try:
+        with open(p, "ab"):
+            pass
+    except OSError as exc:
+        raise CliError(f"{option} {p}: cannot write it ({exc.strerror or exc})") from None
+    if not existed:
+        try:
+            os.remove(p)
+        except OSError:
+            pass
+
+
+def check_output_dir(path: str | os.PathLike[str], option: str) -> None:
+    """Fail up front, as one line, if files cannot be created in directory ``path`` (its
+    parent must exist; the directory itself is created by the command)."""
+    p = os.path.abspath(os.fspath(path))
+    if os.path.exists(p) and not os.path.isdir(p):
+        raise CliError(f"{option} {path}: exists and is not a directory")
+    parent = p if os.path.isdir(p) else os.path.dirname(p)
+    if not os.path.isdir(parent):
+        raise CliError(f"{option} {path}: directory {parent} does not exist")
+    if os.path.isdir(p):
+        check_output_path(os.path.join(p, f".twin-write-check-{os.getpid()}"), option)
+    elif not os.access(parent, os.W_OK | os.X_OK):
+        raise CliError(f"{option} {path}: cannot create it in {parent} (permission denied)")
 
 
 def positive_float(text: str) -> float:
@@ -49,7 +140,7 @@ class Progress:
 
     def __init__(self, label: str, enabled: bool | None = None, width: int = 30) -> None:
         self.label = label
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.enabled = (sys.stderr.isatty() if enabled is None else enabled) and not OPTIONS.quiet
         self.width = width
         self.t0 = time.perf_counter()
         self._last = -1.0

@@ -11,14 +11,16 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from twin import __version__
-from twin.loop import LoopConfig, LoopSummary, Sink, TwinLoop
+from twin.loop import STALE, WAITING, LoopConfig, LoopSummary, Sink, TwinLoop
 from twin.params import SystemParams, load_parameters
 from twin.signals import Status
 
 from . import CliError
-from .common import add_parameters_arg, positive_float
+from .common import OPTIONS, add_parameters_arg, positive_float
+from .zenoh_links import LinkReporter, listening_endpoints
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``twin run`` listens and ``twin plant`` connects when told nothing (loopback)."""
@@ -65,8 +67,13 @@ def zenoh_config(args: argparse.Namespace, role: str):
 
 
 def open_session(config):
+    """Open the session, with Zenoh's log turned on first (once per process) so that refused
+    connections can be explained (:mod:`bridges.zenoh_log`) and ``RUST_LOG`` works."""
     import zenoh
 
+    from bridges import zenoh_log
+
+    zenoh_log.start(capture=OPTIONS.capture_zenoh_log, verbose=OPTIONS.verbose)
     try:
         return zenoh.open(config)
     except Exception as exc:  # e.g. the listen port is taken
@@ -158,22 +165,34 @@ def close_sinks(sinks: list) -> None:
 
 
 def setup_logging(verbose: bool) -> None:
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
-                        format="%(name)s: %(message)s", stream=sys.stderr)
+    level = logging.INFO if verbose or OPTIONS.verbose else (
+        logging.ERROR if OPTIONS.quiet else logging.WARNING)
+    logging.basicConfig(level=level, format="%(name)s: %(message)s", stream=sys.stderr)
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM so the loop ends cleanly (files finished, tokens undeclared)."""
+    """Set by SIGINT/SIGTERM so the loop ends cleanly (files finished, tokens undeclared);
+    :attr:`exit_status` is then 128 + the signal (130 for SIGINT)."""
 
     def __init__(self) -> None:
         self.event = threading.Event()
+        self.signum: int | None = None
         self._old: dict[int, object] = {}
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self.signum = signum
+        self.event.set()
 
     def install(self) -> StopFlag:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, lambda *_: self.event.set())
+                self._old[sig] = signal.signal(sig, self._on_signal)
         return self
+
+    @property
+    def exit_status(self) -> int | None:
+        """128 + the signal that stopped us, or None if none did."""
+        return None if self.signum is None else 128 + int(self.signum)
 
     def restore(self) -> None:
         for sig, old in self._old.items():
@@ -208,7 +227,7 @@ class StatusLine:
     def __init__(self, label: str, enabled: bool | None = None, every_s: float = 1.0) -> None:
         self.label = label
         self.tty = sys.stderr.isatty()
-        self.enabled = self.tty if enabled is None else enabled
+        self.enabled = (self.tty if enabled is None else enabled) and not OPTIONS.quiet
         self.every_s = every_s
         self._last = -math.inf
         self._width = 0
@@ -234,12 +253,65 @@ class StatusLine:
 # --------------------------------------------------------------------------- live loop
 
 
+class PlantPresence:
+    """A source passed through, noting the plant's liveliness: whether one was ever seen and
+    since when it has been gone with nothing more arriving (for ``--exit-when-plant-leaves``,
+    which must also fire for a plant that left before sending any accelerometer block)."""
+
+    def __init__(self, source) -> None:
+        self.source = source
+        self.seen = False
+        self.gone_since: float | None = None
+
+    def poll(self, max_items: int) -> list[object]:
+        from twin.loop import SourceEvent
+
+        items = self.source.poll(max_items)
+        now = time.monotonic()
+        for item in items:
+            if isinstance(item, SourceEvent):
+                if item.kind == "join":
+                    self.seen, self.gone_since = True, None
+                elif item.kind == "leave":
+                    self.gone_since = now
+            else:
+                self.seen = True
+                if self.gone_since is not None:  # data still draining after the leave
+                    self.gone_since = now
+        return items
+
+    @property
+    def exhausted(self) -> bool:
+        return self.source.exhausted
+
+    def left(self, loop: TwinLoop, quiet_s: float = 0.5) -> bool:
+        """The plant was seen, has left, and its data is done: the loop has finished it
+        (stale_input) or never had enough to run and nothing came for ``quiet_s``."""
+        if not (self.seen and loop.plant_left and self.gone_since is not None):
+            return False
+        if loop.state == STALE:
+            return True
+        return loop.state == WAITING and time.monotonic() - self.gone_since >= quiet_s
+
+
+@dataclass(frozen=True)
+class LiveSession:
+    """What a live command learns once its session is open (passed to ``ready``)."""
+
+    zid: str
+    listen: list[str]
+    connect: list[str]
+
+
 def run_live(args: argparse.Namespace, *, label: str = "twin run",
-             ready: Callable[[str], None] | None = None,
+             ready: Callable[[LiveSession], None] | None = None,
              status_line: StatusLine | None = None,
-             extra_stop: Callable[[TwinLoop], bool] | None = None
+             extra_stop: Callable[[TwinLoop], bool] | None = None,
+             stop: StopFlag | None = None,
              ) -> tuple[LoopSummary, TwinLoop]:
-    """The live twin until stopped; shared with ``twin demo``."""
+    """The live twin until stopped; shared with ``twin demo``. ``stop`` (installed here)
+    tells the caller afterwards whether a signal ended it."""
+    from bridges import zenoh_io as bz
     from bridges.sinks import ZenohSink
     from bridges.sources import ZenohSource
 
@@ -248,7 +320,7 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     warm_up(tracker, params)
     config = zenoh_config(args, "twin")
     session = open_session(config)
-    stop = StopFlag().install()
+    stop = (stop or StopFlag()).install()
     sinks: list = []
     source = None
     try:
@@ -256,27 +328,28 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         zsink = ZenohSink(session, args.prefix, state_rate_hz=args.state_rate_hz)
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)
+        presence = PlantPresence(source)
         cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s)
         loop = TwinLoop(tracker, sinks, cfg)
         line = status_line or StatusLine(label, args.status_line)
+        links = LinkReporter(label, session, config)
         t_end = None if args.duration_s is None else time.monotonic() + args.duration_s
-        seen_plant = [False]
 
         def should_stop() -> bool:
+            links()
             if stop() or (extra_stop is not None and extra_stop(loop)):
                 return True
             if t_end is not None and time.monotonic() >= t_end:
                 return True
-            if args.exit_when_plant_leaves:
-                if loop.accepted:
-                    seen_plant[0] = True
-                return seen_plant[0] and loop.plant_left and loop.state == "stale_input"
-            return False
+            return bool(args.exit_when_plant_leaves and presence.left(loop))
 
         if ready is not None:
-            ready(session.zid().__str__())
-        summary = loop.run(source, should_stop=should_stop, stop_when_exhausted=False,
+            ready(LiveSession(str(session.zid()), listening_endpoints(config),
+                              bz.config_endpoints(config, "connect")))
+        summary = loop.run(presence, should_stop=should_stop, stop_when_exhausted=False,
                            on_status=lambda st: line(st, loop))
+        links.every_s = 0.0
+        links()
         if zsink.dropped:
             print(f"{label}: warning: {zsink.dropped} outputs dropped on Zenoh (a reader "
                   "stalled)", file=sys.stderr)

@@ -10,8 +10,27 @@ import json
 from twin.loop import summary_dict
 
 from . import CliError
-from .common import non_negative_float, positive_float, print_json
-from .live import DEFAULT_ENDPOINT, add_loop_args, add_zenoh_args, run_live, setup_logging
+from .common import (
+    OPTIONS,
+    bounded_float,
+    check_output_path,
+    non_negative_float,
+    print_json,
+)
+from .live import (
+    DEFAULT_ENDPOINT,
+    LiveSession,
+    StopFlag,
+    add_loop_args,
+    add_zenoh_args,
+    run_live,
+    setup_logging,
+)
+
+STATE_RATE_HZ = (0.01, 1000.0)
+"""Bounds of --state-rate-hz: from one state a minute and a half to one per millisecond (the
+twin makes at most one state per filter cycle, 2-4 ms with the UKF)."""
+STALE_AFTER_S = (0.01, 3600.0)
 
 # --------------------------------------------------------------------------- command
 
@@ -27,15 +46,19 @@ def add_parser(sub) -> None:
     add_loop_args(p)
     p.add_argument("--rerun-serve", type=int, metavar="PORT", default=None,
                    help="serve a live Rerun stream on 127.0.0.1:PORT (rerun --connect ...)")
-    p.add_argument("--state-rate-hz", type=positive_float, default=100.0,
-                   help="rate of twin/state on Zenoh (default 100 Hz; MCAP and Rerun get "
-                        "every state, 1 kHz)")
-    p.add_argument("--stale-after-s", type=positive_float, default=1.0,
-                   help="wall time without input before the status says stale_input")
+    p.add_argument("--state-rate-hz", type=bounded_float(*STATE_RATE_HZ, unit="Hz"),
+                   default=100.0,
+                   help=f"rate of twin/state on Zenoh, in ({STATE_RATE_HZ[0]:g}, "
+                        f"{STATE_RATE_HZ[1]:g}] Hz (default 100 Hz; MCAP and Rerun get every "
+                        "state)")
+    p.add_argument("--stale-after-s", type=bounded_float(*STALE_AFTER_S, unit="s"), default=1.0,
+                   help="wall time without input before the status says stale_input, in "
+                        f"({STALE_AFTER_S[0]:g}, {STALE_AFTER_S[1]:g}] s (default 1)")
     p.add_argument("--duration-s", type=non_negative_float, default=None,
                    help="stop after this much wall time (default: run until interrupted)")
     p.add_argument("--exit-when-plant-leaves", action="store_true",
-                   help="stop once a plant was seen and its liveliness token is gone")
+                   help="stop once a plant was seen (its liveliness token or its data) and its "
+                        "token is gone, also if it sent no accelerometer data")
     p.add_argument("--json", action="store_true", help="print the final summary as JSON")
     p.add_argument("--status-line", action=argparse.BooleanOptionalAction, default=None,
                    help="live status line on stderr (default: when stderr is a terminal)")
@@ -45,13 +68,19 @@ def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
     if args.rerun_serve is not None and not (0 < args.rerun_serve < 65536):
         raise CliError(f"--rerun-serve needs a TCP port, got {args.rerun_serve}")
+    check_output_path(args.mcap, "--mcap")
+    check_output_path(args.rrd, "--rrd")
 
-    def ready(zid: str) -> None:
-        eps = args.listen or args.connect or [DEFAULT_ENDPOINT]
-        print(f"twin run: ready on {' '.join(eps)}, prefix {args.prefix}, estimator "
-              f"{args.estimator}", flush=True)
+    def ready(live: LiveSession) -> None:
+        where = (f"listening on {' '.join(live.listen)}" if live.listen else "not listening")
+        if live.connect:
+            where += f", connecting to {' '.join(live.connect)}"
+        if not OPTIONS.quiet:
+            print(f"twin run: ready, {where}; prefix {args.prefix}, estimator "
+                  f"{args.estimator}", flush=True)
 
-    summary, _loop = run_live(args, ready=ready)
+    stop = StopFlag()
+    summary, _loop = run_live(args, ready=ready, stop=stop)
     d = summary_dict(summary)
     if args.json:
         print_json(d)
@@ -62,4 +91,4 @@ def run(args: argparse.Namespace) -> int:
         for label, path in (("MCAP", args.mcap), ("Rerun", args.rrd)):
             if path:
                 print(f"twin run: wrote {label} {path}")
-    return 0
+    return stop.exit_status or 0

@@ -1,0 +1,79 @@
+"""What a live command says about its Zenoh links: where it listens, and why nobody is on
+the other side (from the session's state and from Zenoh's log, see :mod:`bridges.zenoh_log`)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+def listening_endpoints(config, wait_s: float = 0.3) -> list[str]:
+    """Where this session listens: what Zenoh said it can be reached at (the real ports, for
+    ``:0`` too) when its log is read, else the config's ``listen`` endpoints."""
+    from bridges import zenoh_io as bz
+    from bridges import zenoh_log
+
+    configured = bz.config_endpoints(config, "listen")
+    if zenoh_log.DIAGNOSIS.active and configured:
+        deadline = time.monotonic() + wait_s  # the log reader may be a moment behind
+        while not zenoh_log.DIAGNOSIS.listening() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return zenoh_log.DIAGNOSIS.listening() or configured
+    return configured
+
+
+def unreachable_reason(session, config) -> str:
+    """Why nobody on the other side is there, in words: from the session's state (connected
+    to someone who does not subscribe) or from Zenoh's log (why a link failed)."""
+    from bridges import zenoh_io as bz
+    from bridges import zenoh_log
+
+    info = session.info
+    nodes = len(info.peers_zid()) + len(info.routers_zid())
+    if nodes:
+        return (f"connected to {nodes} Zenoh node(s), but none subscribes: another --prefix, or "
+                "an access_control rule denies it")
+    connect = bz.config_endpoints(config, "connect")
+    if not connect:
+        return "no connect endpoint and nobody connected to our listener"
+    if not zenoh_log.DIAGNOSIS.active:
+        return (f"nothing connected at {' '.join(connect)} (RUST_LOG=debug shows Zenoh's "
+                "reasons)")
+    why = zenoh_log.DIAGNOSIS.connect_failure(connect)
+    if why is None:
+        return f"nothing connected at {' '.join(connect)}; Zenoh's log gave no reason"
+    if "authentication refused" in why and not bz.uses_password(config):
+        why += " (this side has no user/password configured)"
+    return why
+
+
+class LinkReporter:
+    """Prints, as they happen, the connections Zenoh refused and why (a twin's own words)."""
+
+    def __init__(self, label: str, session, config, every_s: float = 0.5,
+                 unreachable_after_s: float = 3.0) -> None:
+        from bridges import zenoh_io as bz
+
+        self.label, self.session, self.config = label, session, config
+        self.every_s = every_s
+        self._next = time.monotonic() + every_s
+        self._connect = bz.config_endpoints(config, "connect")
+        self._unreachable_at = time.monotonic() + unreachable_after_s
+        self._told_unreachable = False
+
+    def __call__(self) -> None:
+        from bridges import zenoh_log
+
+        now = time.monotonic()
+        if now < self._next or not zenoh_log.DIAGNOSIS.active:
+            return
+        self._next = now + self.every_s
+        for text in zenoh_log.DIAGNOSIS.take_refusals(zenoh_log.link_peers(self.session)):
+            print(f"{self.label}: refused {text}", file=sys.stderr, flush=True)
+        if self._connect and not self._told_unreachable and now > self._unreachable_at:
+            info = self.session.info
+            if not info.peers_zid() and not info.routers_zid():
+                self._told_unreachable = True
+                print(f"{self.label}: warning: not connected: "
+                      f"{unreachable_reason(self.session, self.config)}", file=sys.stderr,
+                      flush=True)
