@@ -84,6 +84,11 @@ _EXPLANATIONS = (
     ("peer sent no certificates", "mutual TLS: the connecting side sent no client "
                                   "certificate"),
     ("Expired", "TLS: a certificate has expired"),
+    ("in response to an OpenSyn", "the other side closed the session in the Zenoh handshake: "
+                                  "authentication refused (wrong or missing user/password in "
+                                  "transport/auth/usrpwd)"),
+    ("in response to an InitSyn", "the other side closed the session in the Zenoh handshake "
+                                  "(a Zenoh setting differs, or authentication refused)"),
     ("InvalidContentType", "TLS handshake failed: the other side spoke plain TCP to a TLS "
                            "listener (use a tls/ endpoint and the CA certificate)"),
     ("corrupt message", "TLS handshake failed: the other side did not speak TLS"),
@@ -118,7 +123,7 @@ class Diagnosis:
         self._attempts: dict[str, int] = {}
         self._reached: list[str] = []
         self._pending: dict[str, tuple[str, float]] = {}
-        self._refusals: deque[str] = deque(maxlen=100)
+        self._refusals: deque[str] = deque(maxlen=10_000)
 
     def observe(self, rec: LogRecord, now: float | None = None) -> None:
         now = time.monotonic() if now is None else now
@@ -161,8 +166,9 @@ class Diagnosis:
         return None
 
     def take_refusals(self, connected: Iterable[str] = (), now: float | None = None
-                      ) -> list[str]:
-        """Incoming connections refused since the last call, each as one sentence.
+                      ) -> list[tuple[str, int]]:
+        """Incoming connections refused since the last call: each distinct sentence once,
+        with how many times it happened (a refused peer retries many times a second).
 
         ``connected``: the remote addresses (``host:port``) of the session's links now (see
         :func:`link_peers`); an accepted link among them got its session.
@@ -176,11 +182,13 @@ class Diagnosis:
                 elif now - t > HANDSHAKE_GRACE_S:
                     del self._pending[peer]
                     self._refusals.append(
-                        f"a {proto} connection from {peer}: closed in the Zenoh handshake "
-                        "(authentication refused: wrong or missing user/password)")
-            out = list(self._refusals)
+                        f"a {proto} connection: closed in the Zenoh handshake (authentication "
+                        "refused: wrong or missing user/password)")
+            counts: dict[str, int] = {}
+            for text in self._refusals:
+                counts[text] = counts.get(text, 0) + 1
             self._refusals.clear()
-        return out
+        return list(counts.items())
 
 
 def link_peers(session) -> set[str]:

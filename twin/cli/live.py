@@ -348,8 +348,7 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
                               bz.config_endpoints(config, "connect")))
         summary = loop.run(presence, should_stop=should_stop, stop_when_exhausted=False,
                            on_status=lambda st: line(st, loop))
-        links.every_s = 0.0
-        links()
+        links(final=True)
         if zsink.dropped:
             print(f"{label}: warning: {zsink.dropped} outputs dropped on Zenoh (a reader "
                   "stalled)", file=sys.stderr)

@@ -20,6 +20,7 @@ from . import CliError
 from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
 from .live import StopFlag, add_zenoh_args, open_session, zenoh_config
+from .zenoh_links import unreachable_reason
 
 PROFILES = ("constant", "runup", "steps")
 
@@ -91,8 +92,9 @@ def _recorded(path: str) -> tuple[list, str]:
     return msgs, f"recording {path} ({len(msgs)} messages)"
 
 
-def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
+def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None = None) -> int:
     """Open a session, announce the plant, pace and publish; returns the messages sent."""
+    out = sys.stdout if out is None else out
     from bridges import codec
     from bridges import zenoh_io as bz
 
@@ -102,7 +104,7 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
         items, what = _simulated(args)
     config = zenoh_config(args, "plant")
     session = open_session(config)
-    stop = StopFlag().install()
+    stop = (stop or StopFlag()).install()
     pubs: dict[str, bz.Publisher] = {}
     token = None
     sent = 0
@@ -114,7 +116,7 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
               flush=True)
         if not pubs["sensors/accel"].wait_for_subscribers(args.wait_s):
             raise CliError(f"no twin subscribed to {args.prefix}/sensors/accel within "
-                           f"{args.wait_s:g} s (start `twin run` first, or check --connect)")
+                           f"{args.wait_s:g} s: {unreachable_reason(session, config)}")
         # A moment for the twin's other subscribers (declared together) to be matched too.
         for topic in ("drive/speed", "drive/torque"):
             pubs[topic].wait_for_subscribers(1.0)
@@ -156,5 +158,6 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.drive and (args.to_speed_rpm is not None or args.load_steps):
         raise CliError("--drive publishes a recording as it is: no profile options with it")
-    publish_drive(args)
-    return 0
+    stop = StopFlag()
+    publish_drive(args, stop=stop)
+    return stop.exit_status or 0

@@ -3,6 +3,7 @@ the other side (from the session's state and from Zenoh's log, see :mod:`bridges
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -51,25 +52,35 @@ class LinkReporter:
     """Prints, as they happen, the connections Zenoh refused and why (a twin's own words)."""
 
     def __init__(self, label: str, session, config, every_s: float = 0.5,
-                 unreachable_after_s: float = 3.0) -> None:
+                 repeat_s: float = 10.0, unreachable_after_s: float = 3.0) -> None:
         from bridges import zenoh_io as bz
 
         self.label, self.session, self.config = label, session, config
-        self.every_s = every_s
+        self.every_s, self.repeat_s = every_s, repeat_s
+        self._refused: dict[str, int] = {}
+        self._said: dict[str, float] = {}
         self._next = time.monotonic() + every_s
         self._connect = bz.config_endpoints(config, "connect")
         self._unreachable_at = time.monotonic() + unreachable_after_s
         self._told_unreachable = False
 
-    def __call__(self) -> None:
+    def __call__(self, final: bool = False) -> None:
+        """Report what is new (at most every ``every_s``; everything held back if ``final``).
+        A refusal is printed when first seen, then its repeats at most every ``repeat_s``."""
         from bridges import zenoh_log
 
         now = time.monotonic()
-        if now < self._next or not zenoh_log.DIAGNOSIS.active:
+        if not zenoh_log.DIAGNOSIS.active or (now < self._next and not final):
             return
         self._next = now + self.every_s
-        for text in zenoh_log.DIAGNOSIS.take_refusals(zenoh_log.link_peers(self.session)):
-            print(f"{self.label}: refused {text}", file=sys.stderr, flush=True)
+        for text, n in zenoh_log.DIAGNOSIS.take_refusals(zenoh_log.link_peers(self.session)):
+            self._refused[text] = self._refused.get(text, 0) + n
+        for text, n in list(self._refused.items()):
+            if now >= self._said.get(text, -math.inf) + self.repeat_s or final:
+                times = "" if n == 1 else f" ({n} times)"
+                print(f"{self.label}: refused {text}{times}", file=sys.stderr, flush=True)
+                self._said[text] = now
+                del self._refused[text]
         if self._connect and not self._told_unreachable and now > self._unreachable_at:
             info = self.session.info
             if not info.peers_zid() and not info.routers_zid():
