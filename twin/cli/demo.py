@@ -19,8 +19,8 @@ from pathlib import Path
 from twin.loop import summary_dict
 
 from . import CliError
-from .common import positive_float
-from .live import StatusLine, fmt_um, run_live, setup_logging
+from .common import check_output_dir, positive_float
+from .live import LiveSession, StatusLine, StopFlag, fmt_um, run_live, setup_logging
 
 DEFAULT_RECORDING = "constant_1000rpm_10um.mcap"
 
@@ -50,8 +50,9 @@ def add_parser(sub) -> None:
                     "and a twin listening on a free loopback port (no scouting: isolated from "
                     "the rest of the host), show the twin's status live, then report the "
                     "estimate and the MCAP and Rerun files written.")
-    p.add_argument("--recording", default=DEFAULT_RECORDING, metavar="FILE.mcap",
-                   help=f"the drive to play (default recordings/{DEFAULT_RECORDING})")
+    p.add_argument("--recording", default=None, metavar="FILE.mcap",
+                   help=f"the drive to play (default recordings/{DEFAULT_RECORDING}; if that "
+                        "is not installed, the simulated plant); a file given here must exist")
     p.add_argument("--out-dir", default="demo-output", metavar="DIR",
                    help="where the MCAP and .rrd files go (default ./demo-output)")
     p.add_argument("--estimator", choices=("ukf", "none"), default="ukf",
@@ -70,8 +71,7 @@ def add_parser(sub) -> None:
     p.add_argument("--rerun-serve", type=int, metavar="PORT", default=None,
                    help="also serve the twin live to a Rerun viewer on 127.0.0.1:PORT")
     p.add_argument("--status-line", action=argparse.BooleanOptionalAction, default=True,
-                   help="live status line on stderr (default on)")
-    p.add_argument("-v", "--verbose", action="store_true", help="log the loop's events")
+                   help="live status line on stderr (default on; off with --quiet)")
 
 
 def _plant_command(args: argparse.Namespace, recording: Path | None, endpoint: str) -> list[str]:
@@ -92,12 +92,15 @@ def run(args: argparse.Namespace) -> int:
     from bridges import zenoh_io as bz
 
     setup_logging(args.verbose)
-    recording = find_recording(args.recording)
+    recording = find_recording(args.recording or DEFAULT_RECORDING)
+    where = ", ".join(str(d) for d in recordings_dirs())
+    if recording is None and args.recording is not None:
+        raise CliError(f"recording {args.recording!r} not found (looked in {where})")
     if recording is None:
-        where = ", ".join(str(d) for d in recordings_dirs())
-        print(f"twin demo: recording {args.recording!r} not found (looked in {where}); "
-              "falling back to the simulated plant (constant 1000 rpm, 4 s), which computes "
-              "while it publishes", file=sys.stderr)
+        print(f"twin demo: the shipped recording {DEFAULT_RECORDING} is not installed (looked "
+              f"in {where}); playing the simulated plant (constant 1000 rpm, 4 s), which "
+              "computes while it publishes", file=sys.stderr)
+    check_output_dir(args.out_dir, "--out-dir")
     out_dir = Path(args.out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -119,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     plant: subprocess.Popen | None = None
     plant_err: list[str] = []
 
-    def start_plant(_zid: str) -> None:
+    def start_plant(_live: LiveSession) -> None:
         nonlocal plant
         plant = subprocess.Popen(_plant_command(args, recording, endpoint),
                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -136,9 +139,10 @@ def run(args: argparse.Namespace) -> int:
 
     line = StatusLine("twin demo", args.status_line)
     t0 = time.monotonic()
+    stop = StopFlag()
     try:
         summary, loop = run_live(live, label="twin demo", ready=start_plant, status_line=line,
-                                 extra_stop=plant_failed)
+                                 extra_stop=plant_failed, stop=stop)
     finally:
         if plant is not None:
             if plant.poll() is None:
@@ -151,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     if plant is not None and plant.returncode not in (0, None) and summary.accepted == 0:
         raise CliError("the plant failed: " + "".join(plant_err[-5:]).strip())
     _report(summary, loop, mcap_path, rrd_path, time.monotonic() - t0)
-    return 0
+    return stop.exit_status or 0
 
 
 def _report(summary, loop, mcap_path: Path, rrd_path: Path, wall_s: float) -> None:

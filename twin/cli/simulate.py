@@ -14,7 +14,8 @@ from twin.params import load_parameters
 from twin.signals import TwinState
 from twin.simulation import SimulationResult, amplitude_spectrum, simulate, spectral_peaks
 
-from .common import Progress, add_parameters_arg, non_negative_float, positive_float, print_json
+from . import CliError
+from .common import Progress, add_parameters_arg, bounded_float, check_output_path, print_json
 from .common import speed_rpm as speed_rpm_type
 from .views import VIEW_RATE_HZ, GearFrame, log_gear_frames
 
@@ -33,6 +34,16 @@ SUMMARY = {
 }
 
 
+DURATION_S = (0.0, 3600.0)
+SETTLE_S = (0.0, 60.0)
+SAMPLE_RATE_HZ = (100.0, 1e6)
+MAX_STEP_US = (0.1, 100.0)
+CLEARANCE_UM = (0.0, 1000.0)
+MAX_KEPT_SAMPLES = 2_000_000
+"""Kept samples (duration x sample rate) held in memory, about 270 bytes each: 0.55 GB
+(200 s at 10 kHz)."""
+
+
 LABELS = {
     "center_distance_m": "centre distance", "pressure_angle_deg": "pressure angle",
     "deflection_angle_deg": "deflection angle", "contact_ratio": "contact ratio",
@@ -48,18 +59,26 @@ def add_parser(sub) -> None:
                                    "(Eq. 31-32) and summarise the dynamic meshing parameters.")
     p.add_argument("--speed-rpm", type=speed_rpm_type, default=None,
                    help="driving gear speed (default: the parameter set's, 1000 rpm)")
-    p.add_argument("--duration-s", type=positive_float, default=1.0,
-                   help="kept data time (default 1 s)")
-    p.add_argument("--settle-s", type=non_negative_float, default=0.3,
-                   help="discarded start-up (default 0.3 s)")
-    p.add_argument("--bearing-clearance-um", type=non_negative_float, default=None,
-                   help="driving bearing's initial clearance (default: parameter set, 10 um)")
+    p.add_argument("--duration-s", type=bounded_float(*DURATION_S), default=1.0,
+                   help=f"kept data time in (0, {DURATION_S[1]:g}] s (default 1 s); duration x "
+                        f"sample rate at most {MAX_KEPT_SAMPLES:.0e} samples (memory)")
+    p.add_argument("--settle-s", type=bounded_float(*SETTLE_S, low_inclusive=True),
+                   default=0.3,
+                   help=f"discarded start-up in [0, {SETTLE_S[1]:g}] s (default 0.3 s)")
+    p.add_argument("--bearing-clearance-um",
+                   type=bounded_float(*CLEARANCE_UM, low_inclusive=True), default=None,
+                   help="driving bearing's initial clearance in [0, 1000] um (default: "
+                        "parameter set, 10 um)")
     p.add_argument("--model", choices=("dynamic", "classic"), default="dynamic",
                    help="dynamic meshing parameters (the paper's model) or the classic Eq. 30")
-    p.add_argument("--sample-rate-hz", type=positive_float, default=10000.0,
-                   help="output sample rate (default 10 kHz)")
-    p.add_argument("--max-step-us", type=positive_float, default=None,
-                   help="largest RK4 step (default: parameter set, 25 us)")
+    p.add_argument("--sample-rate-hz", type=bounded_float(*SAMPLE_RATE_HZ, low_inclusive=True),
+                   default=10000.0,
+                   help=f"output sample rate in [{SAMPLE_RATE_HZ[0]:g}, {SAMPLE_RATE_HZ[1]:g}] Hz "
+                        "(default 10 kHz)")
+    p.add_argument("--max-step-us", type=bounded_float(*MAX_STEP_US, low_inclusive=True),
+                   default=None,
+                   help=f"largest RK4 step in [{MAX_STEP_US[0]:g}, {MAX_STEP_US[1]:g}] us "
+                        "(default: parameter set, 25 us)")
     p.add_argument("--steady-torque", action="store_true",
                    help="drop the torque fluctuations of Eq. 31-32")
     add_parameters_arg(p)
@@ -142,7 +161,19 @@ def write_outputs(result: SimulationResult, params, args: argparse.Namespace, mo
                             model.P[BCOEF])
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """What the argument types cannot check alone: memory, and the output files."""
+    kept = args.duration_s * args.sample_rate_hz
+    if kept > MAX_KEPT_SAMPLES:
+        raise CliError(f"--duration-s {args.duration_s:g} at --sample-rate-hz "
+                       f"{args.sample_rate_hz:g} keeps {kept:.3g} samples, more than "
+                       f"{MAX_KEPT_SAMPLES:.0e} (shorten the run or lower the rate)")
+    check_output_path(args.mcap, "--mcap")
+    check_output_path(args.rrd, "--rrd")
+
+
 def run(args: argparse.Namespace) -> int:
+    check_arguments(args)
     params = load_parameters(args.parameters)
     changes: dict = {}
     if args.bearing_clearance_um is not None:

@@ -13,15 +13,19 @@ from twin.params import load_parameters
 from twin.stiffness import hertz_stiffness_N_per_m, iso6336_stiffness, pair_stiffness_N_per_m
 
 from . import CliError
-from .common import add_parameters_arg, positive_float, print_json
+from .common import add_parameters_arg, bounded_float, check_output_path, print_json
+
+CENTER_DISTANCE_MM = (1.0, 10_000.0)
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("tvms", help="time-varying mesh stiffness at one centre distance",
                        description="Mesh geometry and time-varying mesh stiffness at one centre "
                                    "distance, with the ISO 6336-1 mean as a reference.")
-    p.add_argument("--center-distance-mm", type=positive_float, default=None,
-                   help="centre distance (default: the standard one, L0)")
+    p.add_argument("--center-distance-mm", type=bounded_float(*CENTER_DISTANCE_MM,
+                                                                low_inclusive=True),
+                   default=None,
+                   help="centre distance in [1, 10000] mm (default: the standard one, L0)")
     add_parameters_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     p.add_argument("--plot", metavar="FILE.png", help="plot the TVMS over two mesh cycles")
@@ -107,6 +111,7 @@ def plot(result: dict, path: str, params) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_path(args.plot, "--plot")
     params = load_parameters(args.parameters)
     l = None if args.center_distance_mm is None else args.center_distance_mm * 1e-3
     result = compute(params, l)
