@@ -114,9 +114,11 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
         token = bz.declare_liveliness_token(session, bz.alive_key(args.prefix, "plant"))
         print(f"twin plant: {what}; prefix {args.prefix}; waiting for a twin", file=out,
               flush=True)
-        if not pubs["sensors/accel"].wait_for_subscribers(args.wait_s):
-            raise CliError(f"no twin subscribed to {args.prefix}/sensors/accel within "
-                           f"{args.wait_s:g} s: {unreachable_reason(session, config)}")
+        deadline = time.monotonic() + args.wait_s
+        while not (stop() or pubs["sensors/accel"].wait_for_subscribers(0.1)):
+            if time.monotonic() > deadline:
+                raise CliError(f"no twin subscribed to {args.prefix}/sensors/accel within "
+                               f"{args.wait_s:g} s: {unreachable_reason(session, config)}")
         # A moment for the twin's other subscribers (declared together) to be matched too.
         for topic in ("drive/speed", "drive/torque"):
             pubs[topic].wait_for_subscribers(1.0)
