@@ -373,3 +373,40 @@ def test_the_protocol_documents_example_feeds_valid_messages():
         assert watcher.wait_for("leave", bz.alive_key(prefix, "plant"), 5.0)
         sub.close()
         watcher.close()
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("sent", ["nothing", "speed and torque only"])
+def test_twin_run_exits_when_a_plant_leaves_before_any_accelerometer_data(sent, capsys):
+    """``--exit-when-plant-leaves`` fires on the plant's liveliness, not only on data: a plant
+    that announces itself and leaves having sent no accelerometer block ends the run."""
+    from twin.cli import main
+
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
+    prefix = "test/leaves"
+    box: list[int] = []
+    twin = threading.Thread(target=lambda: box.append(main([
+        "run", "--listen", endpoint, "--prefix", prefix, "--estimator", "none",
+        "--exit-when-plant-leaves", "--duration-s", "90", "--stale-after-s", "0.2"])),
+        daemon=True)
+    twin.start()
+    with bz.open_session(bz.make_config(connect=[endpoint])) as plant:
+        speed = bz.Publisher(plant, f"{prefix}/drive/speed")
+        torque = bz.Publisher(plant, f"{prefix}/drive/torque")
+        assert bz.Publisher(plant, f"{prefix}/sensors/accel").wait_for_subscribers(60)
+        token = bz.declare_liveliness_token(plant, bz.alive_key(prefix, "plant"))
+        time.sleep(0.3)
+        if sent != "nothing":
+            for k in range(5):
+                speed.put(codec.encode(SpeedSample(k * 1_000_000, 1000.0)))
+                torque.put(codec.encode(TorqueSample(k * 1_000_000, 300.0, 300.0)))
+        time.sleep(0.3)
+        t_left = time.monotonic()
+        token.undeclare()
+        twin.join(20)
+        assert not twin.is_alive(), "the twin did not notice the plant leaving"
+    assert box == [0]
+    assert time.monotonic() - t_left < 10
+    out = capsys.readouterr().out
+    accepted = 0 if sent == "nothing" else 10
+    assert f"{accepted} messages accepted" in out
