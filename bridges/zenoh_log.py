@@ -14,8 +14,9 @@ feeds every Zenoh line to :class:`Diagnosis`, which keeps what matters for conne
   never became one of the session's links).
 
 The log levels captured when ``RUST_LOG`` is unset are chosen for diagnosis
-(:data:`DIAGNOSIS_DIRECTIVES`); only warnings and errors reach stderr. With ``RUST_LOG`` set,
-Zenoh logs what it says and all of it reaches stderr.
+(:data:`DIAGNOSIS_DIRECTIVES`); of them only errors (and warnings with ``-v``) reach stderr,
+each kind once, and not those the command explains in its own words. With ``RUST_LOG`` set,
+Zenoh logs what it asks and all of it reaches stderr.
 """
 
 from __future__ import annotations
@@ -103,11 +104,20 @@ _EXPLANATIONS = (
 )
 
 
+def named_reason(raw: str) -> str | None:
+    """The reason a Zenoh message names, in the twin's words; None if not recognised."""
+    low = raw.lower()
+    for needle, meaning in _EXPLANATIONS:
+        if needle.lower() in low:
+            return meaning
+    return None
+
+
 def explain(raw: str) -> str:
     """Zenoh's wording of a link failure as a short reason (raw text if not recognised)."""
-    for needle, meaning in _EXPLANATIONS:
-        if needle.lower() in raw.lower():
-            return meaning
+    named = named_reason(raw)
+    if named is not None:
+        return named
     text = _SOURCE.sub("", raw).strip()
     return text if len(text) <= 200 else text[:197] + "..."
 
@@ -210,6 +220,7 @@ class _Capture:
 
     def __init__(self, echo_level: str | None) -> None:
         self.echo_at = None if echo_level is None else LEVELS.index(echo_level)
+        self._echoed: set[tuple[str, str]] = set()
         sys.stdout.flush()
         read_fd, write_fd = os.pipe()
         self._out = os.dup(1)
@@ -242,8 +253,15 @@ class _Capture:
             os.write(self._out, raw)
             return
         DIAGNOSIS.observe(rec)
-        if self.echo_at is None or LEVELS.index(rec.level) >= self.echo_at:
+        if self.echo_at is None:  # RUST_LOG: the user asked for exactly this
             os.write(2, ("zenoh: " + text.strip() + "\n").encode())
+        elif LEVELS.index(rec.level) >= self.echo_at and named_reason(rec.message) is None:
+            # A link failure is told in the command's own words instead; anything else once
+            # (a refused peer retries many times a second).
+            key = (rec.target, _SOURCE.sub("", rec.message)[:80])
+            if key not in self._echoed:
+                self._echoed.add(key)
+                os.write(2, ("zenoh: " + text.strip() + "\n").encode())
 
     def stop(self) -> None:
         try:

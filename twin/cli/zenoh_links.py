@@ -4,6 +4,7 @@ the other side (from the session's state and from Zenoh's log, see :mod:`bridges
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 
@@ -42,7 +43,9 @@ def unreachable_reason(session, config) -> str:
                 "reasons)")
     why = zenoh_log.DIAGNOSIS.connect_failure(connect)
     if why is None:
-        return f"nothing connected at {' '.join(connect)}; Zenoh's log gave no reason"
+        level = os.environ.get("RUST_LOG")
+        hint = f" at RUST_LOG={level} (its debug level names it)" if level else ""
+        return f"nothing connected at {' '.join(connect)}; Zenoh's log gave no reason{hint}"
     if "authentication refused" in why and not bz.uses_password(config):
         why += " (this side has no user/password configured)"
     return why
