@@ -34,8 +34,9 @@ def add_zenoh_args(p: argparse.ArgumentParser, role: str) -> None:
     p.add_argument("--prefix", default="gearbox/demo",
                    help="Zenoh key prefix (default gearbox/demo)")
     p.add_argument("--zenoh-config", metavar="FILE",
-                   help="Zenoh config file (JSON5): routers, TLS, authentication; replaces "
-                        "the isolated loopback default")
+                   help="Zenoh config file (JSON5): routers, TLS, authentication, access "
+                        "control (examples in docs/zenoh/); replaces the isolated loopback "
+                        "default")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="connect to this Zenoh endpoint (repeatable)"
                         + (f"; default {DEFAULT_ENDPOINT} unless --listen is given"
