@@ -130,6 +130,8 @@ ABSURD = {  # name -> (argv, the option the error must name)
     "run stale": (("run", "--stale-after-s", "1e300"), "--stale-after-s"),
     "tvms centre distance": (("tvms", "--center-distance-mm", "1e300"),
                              "--center-distance-mm"),
+    "plant speedup": (("plant", "--speedup", "1e-300"), "--speedup"),
+    "demo speedup": (("demo", "--speedup", "1e300"), "--speedup"),
 }
 
 

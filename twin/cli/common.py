@@ -60,6 +60,15 @@ def bounded_float(low: float, high: float, *, low_inclusive: bool = False,
     return parse
 
 
+SPEEDUP = (1e-3, 1e3)
+"""Bounds of a pacing --speedup (data seconds per wall second)."""
+
+
+def speedup(text: str) -> float:
+    """An argparse type for --speedup, in [1e-3, 1e3]."""
+    return bounded_float(*SPEEDUP, low_inclusive=True)(text)
+
+
 def check_output_path(path: str | os.PathLike[str] | None, option: str) -> None:
     """Fail up front, as one line (:class:`CliError`, exit status 2), if ``path`` cannot be
     written: its directory is missing, it is a directory, or opening it for writing fails.

@@ -19,7 +19,8 @@ from pathlib import Path
 from twin.loop import summary_dict
 
 from . import CliError
-from .common import check_output_dir, positive_float
+from .common import check_output_dir
+from .common import speedup as speedup_type
 from .live import LiveSession, StatusLine, StopFlag, fmt_um, run_live, setup_logging
 
 DEFAULT_RECORDING = "constant_1000rpm_10um.mcap"
@@ -59,8 +60,9 @@ def add_parser(sub) -> None:
                    help="ukf: the virtual sensor (default); none: the model alone")
     p.add_argument("--parameters", default="song2025", metavar="NAME|FILE.json",
                    help="the twin's parameter set (default song2025)")
-    p.add_argument("--speedup", type=positive_float, default=1.0,
-                   help="play the drive this many times faster than real time")
+    p.add_argument("--speedup", type=speedup_type, default=1.0,
+                   help="play the drive this many times faster than real time, in [0.001, "
+                        "1000] (default 1)")
     p.add_argument("--prefix", default="gearbox/demo", help="Zenoh key prefix")
     p.add_argument("--zenoh-config", metavar="FILE",
                    help="Zenoh config file for both sides (default: isolated loopback)")

@@ -19,6 +19,7 @@ from twin.signals import AccelBlock, sample_time_ns
 from . import CliError
 from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
+from .common import speedup as speedup_type
 from .live import StopFlag, add_zenoh_args, open_session, zenoh_config
 from .zenoh_links import unreachable_reason
 
@@ -51,8 +52,8 @@ def add_parser(sub) -> None:
     p.add_argument("--steady-torque", action="store_true",
                    help="drop the torque fluctuations of Eq. 31-32")
     add_parameters_arg(p)
-    p.add_argument("--speedup", type=positive_float, default=1.0,
-                   help="data seconds per wall second (default 1: real time)")
+    p.add_argument("--speedup", type=speedup_type, default=1.0,
+                   help="data seconds per wall second, in [0.001, 1000] (default 1: real time)")
     p.add_argument("--no-truth", action="store_true", help="do not publish truth/state")
     p.add_argument("--wait-s", type=non_negative_float, default=30.0,
                    help="wait this long for a twin to subscribe before sending (default 30)")
