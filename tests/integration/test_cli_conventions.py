@@ -146,7 +146,7 @@ def test_absurd_numbers_are_one_line_errors(name, capsys):
 
 def test_bounds_are_in_the_help(capsys):
     for command, needles in (("simulate", ("3600", "[0, 60]", "1e+06")),
-                             ("run", ("(0.01, 1000] Hz",))):
+                             ("run", ("(0.01, 10000] Hz",))):
         with pytest.raises(SystemExit):
             main([command, "--help"])
         out = " ".join(capsys.readouterr().out.split())
@@ -159,7 +159,8 @@ def test_bounds_are_in_the_help(capsys):
 # the least each command needs to parse
 MINIMAL = {
     "tvms": [], "simulate": [], "inspect": ["x.mcap"], "study": ["paper", "--out", "d"],
-    "plant": [], "run": [], "replay": ["x.mcap"], "demo": [],
+    "plant": [], "run": [], "replay": ["x.mcap"], "demo": [], "fleet": ["fleet.toml"],
+    "status": [],
     "record": ["--profile", "constant", "--speed-rpm", "1000", "--duration-s", "1", "--out",
                "x.mcap"],
 }

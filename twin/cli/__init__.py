@@ -24,6 +24,8 @@ COMMANDS = {
     "run": "run",
     "replay": "replay",
     "demo": "demo",
+    "fleet": "fleet",
+    "status": "status",
 }
 
 

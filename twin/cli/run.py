@@ -27,9 +27,9 @@ from .live import (
     setup_logging,
 )
 
-STATE_RATE_HZ = (0.01, 1000.0)
-"""Bounds of --state-rate-hz: from one state a minute and a half to one per millisecond (the
-twin makes at most one state per filter cycle, 2-4 ms with the UKF)."""
+STATE_RATE_HZ = (0.01, 10_000.0)
+"""Bounds of --state-rate-hz (the fleet file's maximum too). Above the twin's own rate (one
+state per filter cycle, 2-4 ms with the UKF) every state is published."""
 STALE_AFTER_S = (0.01, 3600.0)
 
 # --------------------------------------------------------------------------- command
