@@ -85,9 +85,10 @@ class LinkReporter:
                 self._said[text] = now
                 del self._refused[text]
         if self._connect and not self._told_unreachable and now > self._unreachable_at:
+            # Checked once, at start-up: later losses show as stale input in the status.
+            self._told_unreachable = True
             info = self.session.info
             if not info.peers_zid() and not info.routers_zid():
-                self._told_unreachable = True
                 print(f"{self.label}: warning: not connected: "
                       f"{unreachable_reason(self.session, self.config)}", file=sys.stderr,
                       flush=True)
