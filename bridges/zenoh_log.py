@@ -175,6 +175,11 @@ class Diagnosis:
                             "differs")
         return None
 
+    def has_pending(self) -> bool:
+        """Whether accepted links wait to be seen among the session's links."""
+        with self._lock:
+            return bool(self._pending)
+
     def take_refusals(self, connected: Iterable[str] = (), now: float | None = None
                       ) -> list[tuple[str, int]]:
         """Incoming connections refused since the last call: each distinct sentence once,

@@ -76,7 +76,9 @@ class LinkReporter:
         if not zenoh_log.DIAGNOSIS.active or (now < self._next and not final):
             return
         self._next = now + self.every_s
-        for text, n in zenoh_log.DIAGNOSIS.take_refusals(zenoh_log.link_peers(self.session)):
+        diag = zenoh_log.DIAGNOSIS
+        connected = zenoh_log.link_peers(self.session) if diag.has_pending() else set()
+        for text, n in diag.take_refusals(connected):
             self._refused[text] = self._refused.get(text, 0) + n
         for text, n in list(self._refused.items()):
             if now >= self._said.get(text, -math.inf) + self.repeat_s or final:
