@@ -410,3 +410,25 @@ def test_twin_run_exits_when_a_plant_leaves_before_any_accelerometer_data(sent, 
     out = capsys.readouterr().out
     accepted = 0 if sent == "nothing" else 10
     assert f"{accepted} messages accepted" in out
+
+
+@pytest.mark.timeout(120)
+def test_zenoh_log_goes_to_stderr_and_json_output_stays_clean(tmp_path):
+    """With RUST_LOG set, Zenoh's whole log reaches stderr, and the command's own standard
+    output (here ``twin run --json``) is still exactly its ready line and its JSON: the log,
+    which Zenoh writes to descriptor 1, is taken off it."""
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
+    env = dict(os.environ, RUST_LOG="debug")
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2]) + os.pathsep + \
+        env.get("PYTHONPATH", "")
+    proc = subprocess.run(
+        [sys.executable, "-m", "twin.cli", "run", "--listen", endpoint, "--estimator", "none",
+         "--duration-s", "0.5", "--json"], env=env, capture_output=True, text=True, timeout=100)
+    assert proc.returncode == 0, proc.stderr
+    ready, _, rest = proc.stdout.partition("\n")
+    assert ready.startswith(f"twin run: ready, listening on {endpoint}")
+    summary = json.loads(rest)  # nothing but the ready line and the JSON on stdout
+    assert summary["messages"]["accepted"] == 0
+    zenoh_lines = [line for line in proc.stderr.splitlines() if line.startswith("zenoh: ")]
+    assert any("DEBUG" in line for line in zenoh_lines)
+    assert any(f"Zenoh can be reached at: {endpoint}" in line for line in zenoh_lines)
