@@ -220,12 +220,24 @@ _started = False
 _start_lock = threading.Lock()
 
 
+def _write_all(fd: int, data: bytes) -> None:
+    """Write everything (a signal can cut a write short); a closed reader drops it."""
+    view = memoryview(data)
+    try:
+        while view:
+            view = view[os.write(fd, view):]
+    except OSError:  # e.g. stdout piped into `head`, which has exited
+        pass
+
+
 class _Capture:
     """Descriptor 1 through a pipe: the program's lines pass, Zenoh's are sorted out."""
 
     def __init__(self, echo_level: str | None) -> None:
         self.echo_at = None if echo_level is None else LEVELS.index(echo_level)
         self._echoed: set[tuple[str, str]] = set()
+        if sys.stdout is None:  # started with descriptor 1 closed
+            raise OSError("no standard output")
         sys.stdout.flush()
         read_fd, write_fd = os.pipe()
         self._out = os.dup(1)
@@ -237,6 +249,8 @@ class _Capture:
         atexit.register(self.stop)
 
     def _read(self, fd: int) -> None:
+        # This thread must outlive any error: if it stopped reading, the pipe would fill and
+        # every later print of the program would block for ever.
         buf = b""
         while chunk := os.read(fd, 65536):
             buf += chunk
@@ -245,33 +259,36 @@ class _Capture:
                 self._line(line + b"\n")
             # The program's own text without a newline yet (a prompt) is not held back.
             if buf and not (buf.startswith(b"\x1b") or buf[:1].isdigit()):
-                os.write(self._out, buf)
+                _write_all(self._out, buf)
                 buf = b""
         if buf:
             self._line(buf)
         os.close(fd)
 
     def _line(self, raw: bytes) -> None:
-        text = _ANSI.sub("", raw.decode("utf-8", "replace"))
-        rec = parse_line(text)
+        try:
+            text = _ANSI.sub("", raw.decode("utf-8", "replace"))
+            rec = parse_line(text)
+        except Exception:  # noqa: BLE001 - never lose the program's output
+            rec = None
         if rec is None:
-            os.write(self._out, raw)
+            _write_all(self._out, raw)
             return
         DIAGNOSIS.observe(rec)
         if self.echo_at is None:  # RUST_LOG: the user asked for exactly this
-            os.write(2, ("zenoh: " + text.strip() + "\n").encode())
+            _write_all(2, ("zenoh: " + text.strip() + "\n").encode())
         elif LEVELS.index(rec.level) >= self.echo_at and named_reason(rec.message) is None:
             # A link failure is told in the command's own words instead; anything else once
             # (a refused peer retries many times a second).
             key = (rec.target, _SOURCE.sub("", rec.message)[:80])
             if key not in self._echoed:
                 self._echoed.add(key)
-                os.write(2, ("zenoh: " + text.strip() + "\n").encode())
+                _write_all(2, ("zenoh: " + text.strip() + "\n").encode())
 
     def stop(self) -> None:
         try:
             sys.stdout.flush()
-        except (OSError, ValueError):
+        except (AttributeError, OSError, ValueError):
             pass
         os.dup2(self._out, 1)  # closes the pipe's writing end: the reader sees the end
         self._thread.join(1.0)
@@ -294,7 +311,11 @@ def start(*, capture: bool = False, verbose: bool = False) -> None:
         _started = True
         user_level = os.environ.get("RUST_LOG")
         if capture:
-            _Capture(None if user_level else ("WARN" if verbose else "ERROR"))
+            try:
+                _Capture(None if user_level else ("WARN" if verbose else "ERROR"))
+            except OSError:  # no usable descriptor 1 (closed): nothing to take over
+                capture = False
+        if capture:
             DIAGNOSIS.active = True
             zenoh.init_log_from_env_or(DIAGNOSIS_DIRECTIVES)
         else:

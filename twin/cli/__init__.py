@@ -29,7 +29,8 @@ COMMANDS = {
 }
 
 
-LONG_RUNNING = ("simulate", "record", "study", "plant", "run", "replay", "demo")
+LONG_RUNNING = ("simulate", "record", "study", "plant", "run", "replay", "demo", "fleet",
+                "status")
 """Commands whose --help states what SIGINT does (see common.INTERRUPT_EPILOG)."""
 
 
