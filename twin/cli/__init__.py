@@ -29,9 +29,10 @@ COMMANDS = {
 }
 
 
-LONG_RUNNING = ("simulate", "record", "study", "plant", "run", "replay", "demo", "fleet",
-                "status")
-"""Commands whose --help states what SIGINT does (see common.INTERRUPT_EPILOG)."""
+LONG_RUNNING = ("simulate", "study", "replay", "status")
+"""Commands whose --help states what SIGINT does (common.INTERRUPT_EPILOG)."""
+CLEAN_STOP = ("record", "plant", "run", "demo")
+"""Commands that finish their files on SIGINT/SIGTERM (common.CLEAN_STOP_EPILOG)."""
 
 
 class CliError(Exception):
@@ -79,11 +80,13 @@ class _CommonSubparsers:
         self._nested = nested
 
     def add_parser(self, name: str, **kwargs):
-        from .common import INTERRUPT_EPILOG
+        from .common import CLEAN_STOP_EPILOG, INTERRUPT_EPILOG
 
         kwargs.setdefault("parents", []).append(common_options(self._nested))
         kwargs.setdefault("conflict_handler", "resolve")
-        if name in LONG_RUNNING or self._nested:
+        if name in CLEAN_STOP:
+            kwargs.setdefault("epilog", CLEAN_STOP_EPILOG)
+        elif name in LONG_RUNNING or self._nested:
             kwargs.setdefault("epilog", INTERRUPT_EPILOG)
         parser = self._action.add_parser(name, **kwargs)
         original = parser.add_subparsers

@@ -15,11 +15,11 @@ import numpy as np
 
 from . import CliError
 
-INTERRUPT_EPILOG = ("SIGINT (Ctrl-C) stops it cleanly, files finished, with exit status 130 "
-                    "(SIGTERM likewise, with 143).")
-"""The --help epilog of every long-running command."""
-EXIT_INTERRUPTED = 130
-"""Exit status after SIGINT/SIGTERM (128 + SIGINT, the shell's convention)."""
+INTERRUPT_EPILOG = "SIGINT (Ctrl-C) interrupts it with exit status 130."
+"""The --help epilog of a long-running command."""
+CLEAN_STOP_EPILOG = ("SIGINT (Ctrl-C) or SIGTERM stops it cleanly, its files finished: exit "
+                     "status 130 after SIGINT, 143 after SIGTERM.")
+"""The --help epilog of a command that finishes its work on a signal."""
 
 
 @dataclass
@@ -34,10 +34,6 @@ class CliOptions:
 
 
 OPTIONS = CliOptions()
-
-
-class Interrupted(Exception):
-    """A command stopped by SIGINT/SIGTERM after finishing its files (exit status 130)."""
 
 
 def bounded_float(low: float, high: float, *, low_inclusive: bool = False,
