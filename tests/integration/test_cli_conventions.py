@@ -228,8 +228,10 @@ def _wait_line(proc: subprocess.Popen, pattern: str, timeout_s: float) -> str:
     return box[-1]
 
 
-@pytest.mark.parametrize("command", ["run", "plant"])
-def test_sigint_stops_a_live_command_cleanly_with_130(command, tmp_path):
+@pytest.mark.parametrize(("command", "sig", "status"), [
+    ("run", signal.SIGINT, 130), ("run", signal.SIGTERM, 143), ("plant", signal.SIGINT, 130)])
+def test_a_signal_stops_a_live_command_cleanly_with_128_plus_its_number(command, sig, status,
+                                                                        tmp_path):
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
     if command == "run":
         proc = _child("run", "--listen", endpoint, "--estimator", "none", "--mcap",
@@ -242,13 +244,13 @@ def test_sigint_stops_a_live_command_cleanly_with_130(command, tmp_path):
         line = _wait_line(proc, ready, timeout_s=90)
         if command == "run":
             assert endpoint in line
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate(timeout=10)
-    assert proc.returncode == 130, err
+    assert proc.returncode == status, err
     assert "Traceback" not in err
     if command == "run":
         assert "twin run: stopped" in out
