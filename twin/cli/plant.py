@@ -116,7 +116,12 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
         print(f"twin plant: {what}; prefix {args.prefix}; waiting for a twin", file=out,
               flush=True)
         deadline = time.monotonic() + args.wait_s
+        hint_at = time.monotonic() + 3.0  # why we wait, said once, long before the deadline
         while not (stop() or pubs["sensors/accel"].wait_for_subscribers(0.1)):
+            if hint_at < time.monotonic() < deadline - 1.0:
+                hint_at = float("inf")
+                print(f"twin plant: still waiting: {unreachable_reason(session, config)}",
+                      file=sys.stderr, flush=True)
             if time.monotonic() > deadline:
                 raise CliError(f"no twin subscribed to {args.prefix}/sensors/accel within "
                                f"{args.wait_s:g} s: {unreachable_reason(session, config)}")
