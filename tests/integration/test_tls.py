@@ -300,3 +300,42 @@ def test_plant_to_twin_over_tls_with_password_and_refusals_named(tmp_path):
     assert "spoke plain TCP to a TLS listener" in twin_err, twin_err
     assert "does not trust our certificate (unknown CA)" in twin_err, twin_err
     assert "authentication refused" in twin_err, twin_err
+
+
+def test_the_acl_example_admits_the_assets_plant_only(tmp_path):
+    """acl-twin.json5 as shipped (only its port and file path moved): user ``plant`` feeds
+    gearbox/demo; the same user on another asset, and another user, are never matched."""
+    port = bz.free_loopback_port()
+    endpoint = bz.loopback_endpoint(port)
+    twin_cfg = write(shipped("acl-twin.json5", listen__endpoints=[endpoint],
+                             transport__auth__usrpwd__dictionary_file=str(
+                                 DOCS / "credentials.txt")), tmp_path / "twin.json5")
+    plant_cfg = write(shipped("usrpwd-plant.json5", connect__endpoints=[endpoint]),
+                      tmp_path / "plant.json5")
+    other_user = write(shipped("usrpwd-plant.json5", connect__endpoints=[endpoint],
+                               transport__auth__usrpwd__user="twin",
+                               transport__auth__usrpwd__password="change-me-twin"),
+                       tmp_path / "other_user.json5")
+    plant = ("plant", "--duration-s", "0.3", "--speedup", "3")
+    twin = _twin("run", "--zenoh-config", twin_cfg, "--estimator", "none", "--duration-s",
+                 "120", "--exit-when-plant-leaves")
+    try:
+        out = _Lines(twin.stdout)
+        out.wait_for(r"twin run: ready", timeout_s=120)
+        denied = [_twin(*plant, "--zenoh-config", plant_cfg, "--prefix", "gearbox/other",
+                        "--wait-s", "3"),
+                  _twin(*plant, "--zenoh-config", other_user, "--wait-s", "3")]
+        for proc in denied:
+            rc, _out, err = _finish(proc, 90)
+            assert rc == 2 and "access_control" in err.strip().splitlines()[-1], err
+        rc, plant_out, err = _finish(_twin(*plant, "--zenoh-config", plant_cfg, "--wait-s",
+                                           "30"), 90)
+        assert rc == 0, err
+        sent = int(re.search(r"sent (\d+) messages", plant_out).group(1))
+        rc, _out, twin_err = _finish(twin, 60)
+    finally:
+        if twin.poll() is None:
+            twin.kill()
+            twin.communicate(timeout=10)
+    assert rc == 0, twin_err
+    assert f"{sent} messages accepted, 0 rejected" in out.wait_for(r"stopped", timeout_s=5)
