@@ -49,8 +49,10 @@ def add_parser(sub) -> None:
     p.add_argument("--state-rate-hz", type=bounded_float(*STATE_RATE_HZ, unit="Hz"),
                    default=100.0,
                    help=f"rate of twin/state on Zenoh, in ({STATE_RATE_HZ[0]:g}, "
-                        f"{STATE_RATE_HZ[1]:g}] Hz (default 100 Hz; MCAP and Rerun get every "
-                        "state)")
+                        f"{STATE_RATE_HZ[1]:g}] Hz (default 100 Hz). MCAP and Rerun get "
+                        "every state: with the UKF one per filter cycle, 2-4 ms apart (a cycle "
+                        "ends every 40 samples and at every block end); with --estimator none "
+                        "every 10th accelerometer sample")
     p.add_argument("--stale-after-s", type=bounded_float(*STALE_AFTER_S, unit="s"), default=1.0,
                    help="wall time without input before the status says stale_input, in "
                         f"({STALE_AFTER_S[0]:g}, {STALE_AFTER_S[1]:g}] s (default 1)")

@@ -1,5 +1,6 @@
 """Parameter sets: the paper's tables as printed, and clear errors for invalid values."""
 
+import dataclasses
 import json
 import math
 
@@ -59,3 +60,142 @@ def test_unknown_parameter_set_and_bad_file(tmp_path):
     data["gears"]["wobble"] = 1
     with pytest.raises(ParameterError, match="unknown parameters"):
         SystemParams.from_dict(data)
+
+
+def test_song2025_is_a_written_out_set_with_its_citation():
+    from twin.parameter_sets import CITATIONS, PARAMETER_SETS
+
+    assert "Machines 2025, 13, 230" in CITATIONS["song2025"]
+    assert set(PARAMETER_SETS) == set(CITATIONS)
+    # written out value by value; the dataclass defaults document the same set
+    assert song2025() == SystemParams()
+
+
+def test_numerics_are_not_part_of_a_parameter_set(tmp_path):
+    from twin.model import build_model
+    from twin.params import Solver
+
+    assert "solver" not in song2025().to_dict()
+    model = build_model(song2025(), solver=Solver(max_step_s=10e-6, stiffness_table_points=64))
+    assert model.solver.max_step_s == 10e-6 and model.comp_p.shape == (64,)
+    # an older file with a solver group still loads; the group is ignored
+    old = song2025().to_dict() | {"solver": {"max_step_s": 1e-5}}
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(old))
+    assert load_parameters(str(path)) == song2025()
+
+
+@pytest.mark.parametrize("content, message", [
+    ("[1, 2]", "must hold a JSON object of groups, got list"),
+    ('{"bearing": 5}', "group 'bearing' must be a JSON object, got int"),
+    ('{"gears": [1]}', "group 'gears' must be a JSON object, got list"),
+    ('{"loads": null}', "group 'loads' must be a JSON object, got null"),
+    ('{"bearings": {"clearance_m": 1e-5}}', "unknown parameter groups \\['bearings'\\]"),
+    ('{"name": 3}', "name must be a string"),
+    ('{"bearing": {"clearance_m": "big"}}', "clearance_m must be a number"),
+    ("[" * 50 + "]" * 50, "nested deeper than"),
+    ("[" * 100000 + "]" * 100000, "nested deeper than"),
+    ('{"gears": {"mesh_deflection_form": []}}', "mesh_deflection_form"),
+    ("\xff\xfe", "not valid JSON"),
+    ('{"bearing": {"clearance_m": 1' + "0" * 400 + '}}', "clearance_m must be a finite number"),
+    ('{"gears": {"teeth_gear": 1' + "0" * 400 + '}}', "teeth_gear = an integer of more than"),
+    ('{"gears": {"teeth_gear": 1' + "0" * 5000 + '}}', "not valid JSON"),
+    ('{"gears": {"addendum_coef": 1e308}}', "addendum_coef"),
+])
+def test_malformed_parameter_files_give_one_line_errors(tmp_path, content, message):
+    path = tmp_path / "p.json"
+    path.write_bytes(content.encode("latin-1") if content.startswith("\xff") else content.encode())
+    with pytest.raises(ParameterError, match=message) as info:
+        load_parameters(str(path))
+    assert "\n" not in str(info.value)
+
+
+def test_a_directory_as_parameter_file_is_a_one_line_error(tmp_path):
+    with pytest.raises(ParameterError, match="cannot read parameter file"):
+        load_parameters(str(tmp_path))
+
+
+def test_teeth_of_an_unknown_gear_is_an_error():
+    g = song2025().gears
+    assert (g.teeth("pinion"), g.teeth("gear")) == (20, 20)
+    with pytest.raises(ValueError, match="'pinon' is not one of"):
+        g.teeth("pinon")
+    with pytest.raises(ValueError):
+        g.pitch_radius_m("wheel")
+
+
+def test_the_speed_limit_is_one_number_for_drives_loads_and_the_cli():
+    import argparse
+
+    from twin.cli.common import speed_rpm
+    from twin.drives import Drive
+    from twin.limits import MAX_SPEED_RPM
+
+    Drive(speed_rpm=MAX_SPEED_RPM)
+    song2025().replace(**{"loads.speed_rpm": MAX_SPEED_RPM})
+    assert speed_rpm(str(MAX_SPEED_RPM)) == MAX_SPEED_RPM
+    over = MAX_SPEED_RPM * (1 + 1e-9)
+    with pytest.raises(ParameterError):
+        Drive(speed_rpm=over)
+    with pytest.raises(ParameterError):
+        song2025().replace(**{"loads.speed_rpm": over})
+    with pytest.raises(argparse.ArgumentTypeError):
+        speed_rpm(repr(over))
+
+
+def test_drive_defaults_are_the_parameter_sets_operating_point():
+    from twin.drives import Drive
+
+    assert Drive() == Drive.from_params(song2025())
+    with pytest.raises(ParameterError, match="input_torque_amplitude_Nm"):
+        Drive(input_torque_amplitude_Nm=-1.0)
+
+
+def _json_values():
+    from hypothesis import strategies as st
+
+    scalars = (st.none() | st.booleans() | st.integers(min_value=-(10**400), max_value=10**400)
+               | st.floats(allow_nan=False) | st.text(max_size=80))
+    return st.recursive(scalars, lambda c: st.lists(c, max_size=3)
+                        | st.dictionaries(st.text(max_size=20), c, max_size=3), max_leaves=8)
+
+
+def test_any_json_parameter_file_is_a_set_or_a_one_line_error():
+    """Property: whatever a parameter file holds, from_dict gives a set or a ParameterError
+    of one short line -- never another exception (issue 9, item 7.6)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from twin.params import _GROUPS
+
+    field_names = {g: [f.name for f in dataclasses.fields(k)] for g, k in _GROUPS.items()}
+    group = st.sampled_from(sorted(field_names)).flatmap(
+        lambda g: st.tuples(st.just(g), st.dictionaries(
+            st.sampled_from(field_names[g]) | st.text(max_size=10), _json_values(),
+            max_size=3)))
+    files = (st.dictionaries(st.text(max_size=10), _json_values(), max_size=3)
+             | st.lists(group, max_size=3).map(dict) | _json_values())
+
+    @settings(max_examples=300, deadline=None)
+    @given(files)
+    def check(data):
+        try:
+            SystemParams.from_dict(data)
+        except ParameterError as exc:
+            assert "\n" not in str(exc) and len(str(exc)) < 400
+
+    check()
+
+
+@pytest.mark.parametrize("changes", [
+    {"speed_rpm": 10**400}, {"speed_rpm": float("nan")}, {"to_speed_rpm": "fast"},
+    {"to_speed_rpm": 2000.0, "ramp_start_s": 1.0, "ramp_end_s": 0.5},
+    {"load_steps": 3}, {"load_steps": ((1.0,),)}, {"load_steps": ((0.1, 10**400),)},
+    {"load_steps": ((-1.0, 10.0),)}, {"gear_ratio": 0.0}, {"load_torque_mean_Nm": None},
+])
+def test_a_bad_drive_is_a_one_line_parameter_error(changes):
+    from twin.drives import Drive
+
+    with pytest.raises(ParameterError) as info:
+        Drive(**changes)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 300
