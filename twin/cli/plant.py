@@ -19,8 +19,10 @@ from twin.signals import AccelBlock, sample_time_ns
 from . import CliError
 from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
+from .common import speedup as speedup_type
 from .live import StopFlag, add_zenoh_args, open_session, zenoh_config
 from .sensor_args import add_sensor_model_args, sensor_model_from_args
+from .zenoh_links import unreachable_reason
 
 PROFILES = ("constant", "runup", "steps")
 
@@ -51,8 +53,8 @@ def add_parser(sub) -> None:
     p.add_argument("--steady-torque", action="store_true",
                    help="drop the torque fluctuations of Eq. 31-32")
     add_parameters_arg(p)
-    p.add_argument("--speedup", type=positive_float, default=1.0,
-                   help="data seconds per wall second (default 1: real time)")
+    p.add_argument("--speedup", type=speedup_type, default=1.0,
+                   help="data seconds per wall second, in [0.001, 1000] (default 1: real time)")
     p.add_argument("--no-truth", action="store_true", help="do not publish truth/state")
     p.add_argument("--wait-s", type=non_negative_float, default=30.0,
                    help="wait this long for a twin to subscribe before sending (default 30)")
@@ -96,8 +98,9 @@ def _recorded(path: str) -> tuple[list, str]:
     return msgs, f"recording {path} ({len(msgs)} messages)"
 
 
-def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
+def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None = None) -> int:
     """Open a session, announce the plant, pace and publish; returns the messages sent."""
+    out = sys.stdout if out is None else out
     from bridges import codec
     from bridges import zenoh_io as bz
 
@@ -107,7 +110,7 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
         items, what = _simulated(args)
     config = zenoh_config(args, "plant")
     session = open_session(config)
-    stop = StopFlag().install()
+    stop = (stop or StopFlag()).install()
     pubs: dict[str, bz.Publisher] = {}
     token = None
     sent = 0
@@ -117,9 +120,16 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
         token = bz.declare_liveliness_token(session, bz.alive_key(args.prefix, "plant"))
         print(f"twin plant: {what}; prefix {args.prefix}; waiting for a twin", file=out,
               flush=True)
-        if not pubs["sensors/accel"].wait_for_subscribers(args.wait_s):
-            raise CliError(f"no twin subscribed to {args.prefix}/sensors/accel within "
-                           f"{args.wait_s:g} s (start `twin run` first, or check --connect)")
+        deadline = time.monotonic() + args.wait_s
+        hint_at = time.monotonic() + 3.0  # why we wait, said once, long before the deadline
+        while not (stop() or pubs["sensors/accel"].wait_for_subscribers(0.1)):
+            if hint_at < time.monotonic() < deadline - 1.0:
+                hint_at = float("inf")
+                print(f"twin plant: still waiting: {unreachable_reason(session, config)}",
+                      file=sys.stderr, flush=True)
+            if time.monotonic() > deadline:
+                raise CliError(f"no twin subscribed to {args.prefix}/sensors/accel within "
+                               f"{args.wait_s:g} s: {unreachable_reason(session, config)}")
         # A moment for the twin's other subscribers (declared together) to be matched too.
         for topic in ("drive/speed", "drive/torque"):
             pubs[topic].wait_for_subscribers(1.0)
@@ -161,5 +171,6 @@ def publish_drive(args: argparse.Namespace, *, out=sys.stdout) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.drive and (args.to_speed_rpm is not None or args.load_steps):
         raise CliError("--drive publishes a recording as it is: no profile options with it")
-    publish_drive(args)
-    return 0
+    stop = StopFlag()
+    publish_drive(args, stop=stop)
+    return stop.exit_status or 0
