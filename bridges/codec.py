@@ -46,6 +46,8 @@ except ImportError:  # pragma: no cover - depends on the environment
     _orjson = None
 
 from twin import signals
+from twin.limits import MAX_SPEED_RPM as LIMIT_SPEED_RPM
+from twin.limits import MAX_TORQUE_ABS_NM
 from twin.signals import ACCEL_CHANNELS, SIGNAL_TYPES, AccelBlock
 
 SCHEMA_ENCODING = "jsonschema"
@@ -64,9 +66,9 @@ MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
 """Largest payload ``decode`` accepts, in bytes (4 MiB)."""
 MAX_ACCEL_ABS = 1e6
 """Largest accepted accelerometer magnitude, m/s^2."""
-MAX_TORQUE_ABS = 1e5
+MAX_TORQUE_ABS = MAX_TORQUE_ABS_NM
 """Largest accepted torque magnitude, N m."""
-MAX_SPEED_RPM = 20_000.0
+MAX_SPEED_RPM = LIMIT_SPEED_RPM
 MAX_RATE_HZ = 1e6
 MAX_INT = 2**63 - 1
 """Largest integer on the wire (times and counts fit an int64)."""

@@ -122,6 +122,16 @@ def test_a_bad_fleet_file_is_one_line_naming_the_key(tmp_path, body, message, ca
     assert err.count("\n") == 1 and message.split("'")[0] in err
 
 
+def test_fleet_bounds_are_the_ones_twin_run_accepts():
+    from twin.cli.fleet_config import FLEET_SCHEMA
+    from twin.cli.run import STALE_AFTER_S, STATE_RATE_HZ
+
+    settings = FLEET_SCHEMA["$defs"]["asset_settings"]["properties"]
+    for name, (low, high) in (("state_rate_hz", STATE_RATE_HZ),
+                              ("stale_after_s", STALE_AFTER_S)):
+        assert (settings[name]["exclusiveMinimum"], settings[name]["maximum"]) == (low, high)
+
+
 def test_fleet_file_defaults_and_paths(tmp_path):
     (tmp_path / "cal").mkdir()
     (tmp_path / "cal" / "a2.json").write_text("{}")

@@ -109,8 +109,11 @@ FLEET_SCHEMA: dict[str, Any] = {
                             "directories"},
                 "mcap": {"type": "boolean", "description": "log to MCAP"},
                 "rrd": {"type": "boolean", "description": "log to a Rerun .rrd"},
-                "state_rate_hz": {"type": "number", "exclusiveMinimum": 0, "maximum": 1e4},
-                "stale_after_s": {"type": "number", "exclusiveMinimum": 0, "maximum": 3600},
+                "state_rate_hz": {"type": "number", "exclusiveMinimum": 0.01, "maximum": 1e4,
+                                  "description": "as twin run --state-rate-hz"},
+                "stale_after_s": {"type": "number", "exclusiveMinimum": 0.01,
+                                  "maximum": 3600,
+                                  "description": "as twin run --stale-after-s"},
                 "extra_args": {"type": "array", "items": {"type": "string"},
                                "description": "more `twin run` arguments, e.g. "
                                               "[\"--split-s\", \"600\"]"},

@@ -50,7 +50,13 @@ from twin.plant import Plant
 from twin.signals import AccelBlock
 
 from . import CliError
-from .common import Progress, add_parameters_arg, non_negative_float, positive_float
+from .common import (
+    Progress,
+    add_parameters_arg,
+    check_output_path,
+    non_negative_float,
+    positive_float,
+)
 from .common import speed_rpm as speed_rpm_type
 from .sensor_args import SENSOR_FLAGS, add_sensor_model_args, sensor_model_from_args
 from .views import VIEW_RATE_HZ, GearFrame, log_gear_frames
@@ -249,9 +255,8 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--duration-s {args.duration_s:g} is above {MAX_DURATION_S:g} s")
     params = true_parameters(args)
     drive = build_drive(args, params)
-    out_dir = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(out_dir):
-        raise CliError(f"output directory {out_dir} does not exist")
+    check_output_path(args.out, "--out")
+    check_output_path(getattr(args, "rrd", None), "--rrd")
 
     from bridges.mcap_io import McapWriter, install_signal_handlers, uninstall_signal_handlers
 
