@@ -102,7 +102,18 @@ class _CommonSubparsers:
         return getattr(self._action, name)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_of(argv: list[str]) -> str | None:
+    """The subcommand an argument list names (its first non-option word), if it is one."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in COMMANDS else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``twin`` parser; with ``only``, just that subcommand's module is imported (a
+    command starts without importing the other eleven and what they pull in: scipy.signal,
+    scipy.optimize, rerun)."""
     parser = OneLineErrorParser(
         prog="twin",
         description="Digital twin of a spur gear pair on ball bearings (Song et al. 2025).",
@@ -114,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"twin {__version__}")
     sub = _CommonSubparsers(parser.add_subparsers(dest="command", metavar="COMMAND",
                                                   parser_class=OneLineErrorParser))
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         module = _load(name)
         if module is not None:
             module.add_parser(sub)
@@ -148,8 +159,9 @@ def _output(args: argparse.Namespace):
 def main(argv: list[str] | None = None) -> int:
     """The ``twin`` command. Called without ``argv`` (a real command line), it also reads
     Zenoh's log to explain refused connections (it takes over descriptor 1 for that)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=command_of(words))
+    args = parser.parse_args(words)
     if not getattr(args, "command", None):
         parser.print_help()
         return 2

@@ -81,7 +81,7 @@ def replay_task(path: str, options: dict) -> dict:
     for name, flag in _PASSED_OPTIONS:
         if options.get(name) is not None:
             argv += [flag, str(options[name])]
-    args = build_parser().parse_args(argv)
+    args = build_parser(only="replay").parse_args(argv)
     args.file = path
     args.progress = False
     collector = EstimateCollector()
