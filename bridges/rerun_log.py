@@ -72,11 +72,14 @@ FIELD_GROUPS: dict[str, str] = {
     "x_g_m": "/centers/x_g",
     "y_g_m": "/centers/y_g",
     "bearing_clearance_m": "/bearing/clearance",
+    "hertz_constant_N_per_m1p5": "/bearing/hertz_constant",
+    "support_stiffness_N_per_m": "/support/stiffness",
 }
 """Quantity field name -> entity group; the source (twin/truth/estimate) is the leaf."""
 
 DIRECT_PATHS: dict[str, str] = {
     "estimate/nis": "/filter/nis",
+    "estimate/accel_noise_std_m_per_s2": "/filter/accel_noise_std",
     "status/realtime_factor": "/loop/realtime_factor",
     "status/lag_s": "/loop/lag_s",
     "status/accepted": "/loop/accepted",
@@ -143,6 +146,11 @@ def entity_for(name: str) -> str:
         return f"{ACCEL_ROOT}/{field or source}"
     if source in SOURCES and field in FIELD_GROUPS:
         return f"{FIELD_GROUPS[field]}/{source}"
+    # a field added to twin.signals later still gets a path: losing it would be worse
+    if source == "status" and field:
+        return f"/loop/{field}"
+    if source in SOURCES and field:
+        return f"/{source}/{field}"
     raise KeyError(
         f"no entity path for {name!r}: use '<source>/<field>' with source in "
         f"{SOURCES + ('status', 'drive', 'sensors')} and a field of twin.signals, "

@@ -65,8 +65,24 @@ def test_entity_tree_names():
     assert br.entity_for("a_yg") == "/sensors/accel/a_yg"
     assert br.entity_for("status/lag_s") == "/loop/lag_s"
     assert br.entity_for("/custom/path") == "/custom/path"
+    assert br.entity_for("estimate/hertz_constant_N_per_m1p5") == "/bearing/hertz_constant/estimate"
     with pytest.raises(KeyError, match="no entity path"):
-        br.entity_for("twin/no_such_field")
+        br.entity_for("nowhere/center_distance_m")
+
+
+def test_every_field_of_every_output_has_an_entity_path():
+    """A field added to twin.signals must not make the Rerun sink lose whole batches."""
+    import dataclasses
+
+    from twin import signals as sig
+
+    sources = {sig.TwinState: "twin", sig.TruthState: "truth", sig.Estimate: "estimate",
+               sig.Status: "status"}
+    for kind, source in sources.items():
+        quantities = [f.name for f in dataclasses.fields(kind) if "_std" not in f.name]
+        paths = [br.entity_for(f"{source}/{name}") for name in quantities]
+        assert all(p.startswith("/") for p in paths)
+        assert len(set(paths)) == len(paths), kind  # two quantities never share a path
 
 
 @needs_cli
