@@ -187,7 +187,7 @@ def run_batch(args: argparse.Namespace) -> int:
     _refuse_file_outputs(args)
     paths = [str(p) for p in args.files]
     for p in paths:
-        if not os.path.isfile(p):
+        if not (os.path.isfile(p) or os.path.isdir(p)):  # a directory: a split log's pieces
             raise CliError(f"no such recording: {p}")
     if args.jobs is not None and not 1 <= args.jobs <= 256:
         raise CliError(f"--jobs must be in [1, 256], got {args.jobs}")

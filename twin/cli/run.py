@@ -25,6 +25,7 @@ from .live import (
     add_zenoh_args,
     run_live,
     setup_logging,
+    sinks_report,
 )
 
 STATE_RATE_HZ = (0.01, 10_000.0)
@@ -82,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
                   f"{args.estimator}", flush=True)
 
     stop = StopFlag()
-    summary, _loop = run_live(args, ready=ready, stop=stop)
+    summary, loop = run_live(args, ready=ready, stop=stop)
     d = summary_dict(summary)
+    d["sinks"] = sinks_report(loop.sinks)  # written files, samples shed by reason
     if args.json:
         print_json(d)
     else:
