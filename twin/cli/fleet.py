@@ -58,10 +58,13 @@ def twin_command(asset: AssetConfig, fleet: FleetConfig, stamp: str) -> list[str
            *fleet.zenoh.args(), "--parameters", asset.parameters,
            "--estimator", asset.estimator, "--state-rate-hz", repr(asset.state_rate_hz),
            "--stale-after-s", repr(asset.stale_after_s), "--no-status-line", "--json"]
+    # split logs name their pieces with the asset and start time themselves
+    split = any(a in ("--split-s", "--split-mb") for a in asset.extra_args)
+    stem = "twin" if split else f"twin_{asset.name}_{stamp}"
     if asset.mcap:
-        cmd += ["--mcap", str(asset.directory / f"twin_{asset.name}_{stamp}.mcap")]
+        cmd += ["--mcap", str(asset.directory / f"{stem}.mcap")]
     if asset.rrd:
-        cmd += ["--rrd", str(asset.directory / f"twin_{asset.name}_{stamp}.rrd")]
+        cmd += ["--rrd", str(asset.directory / f"{stem}.rrd")]
     return cmd + list(asset.extra_args)
 
 
