@@ -110,6 +110,10 @@ class TwinLoop(CountersView):
         return self.epoch.t_int_ns
 
     @property
+    def sinks(self) -> list[Sink]:
+        return self.outbox.sinks
+
+    @property
     def plant_left(self) -> bool:
         """The plant's liveliness token went away (and no new one came)."""
         return self._plant_left
