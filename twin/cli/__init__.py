@@ -22,6 +22,7 @@ COMMANDS = {
     "run": "run",
     "replay": "replay",
     "demo": "demo",
+    "calibrate": "calibrate",
 }
 
 

@@ -1,0 +1,363 @@
+"""Calibration: fit the twin's uncertain parameters to a drive recorded at a known clearance.
+
+The commissioning workflow: at installation (or after maintenance) the bearing clearance is
+known; a drive recorded then fixes the constants the catalogue gets wrong (the bearing's
+Hertz constant K_b, the supports, damping, the sensors), and the calibrated twin then monitors
+how the clearance grows.
+
+Method: batch least squares over the model (``scipy.optimize.least_squares``, trust-region
+reflective with bounds). The drive's own speed and torque streams and shaft angle are turned
+into segments exactly as the live loop does (a :class:`~twin.loop.TwinLoop` feeding a recorder
+instead of a filter), so the model runs in the plant's phase. For each trial parameter vector
+the compiled model (Eq. 24-30) is started at the static equilibrium under the first torques,
+pre-settled open loop under them as the virtual sensor does, then driven across the whole
+record; the residual is the measured minus the modelled accelerations of the four channels
+after ``skip_s`` of start-up. Sensor knobs map the model's output (gain, rotation, delay) and
+need no new simulation.
+
+Uncertainty: cov = s^2 (J^T J)^-1 at the optimum, s^2 the residual variance per degree of
+freedom; values are reported with the delta method's std. This assumes white residuals; a
+model that cannot represent the plant leaves coloured residuals and an optimistic std, which
+the residual spectrum (against the measured one) shows.
+
+The open-loop model must follow the plant for this to work: at 3500 rpm it does; at 6000 rpm
+the plant rattles in tooth separation and does not repeat, so commission at moderate speed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .calibration_knobs import Knob, SensorMap, apply_physical, reported_value
+from .integrate import run_segments
+from .loop import LoopConfig, TwinLoop
+from .model import (
+    N_AUX,
+    N_STATE,
+    NSEG,
+    SEG_H,
+    SEG_PHI0,
+    SEG_TIN0,
+    SEG_TIN1,
+    SEG_TL0,
+    SEG_TL1,
+    SEG_W0,
+    SEG_W1,
+    build_model,
+)
+from .params import SystemParams
+from .signals import ACCEL_CHANNELS
+from .simulation import amplitude_spectrum, static_equilibrium
+from .tracking import TrackerOutput
+
+MAX_CLEARANCE_UM = 1000.0
+"""Above this a 'known clearance' is not a ball bearing's any more (BallBearing's bound)."""
+
+
+class CalibrationError(ValueError):
+    """Bad input to the calibration (a drive it cannot use): a one-line message."""
+
+
+@dataclass
+class DriveData:
+    """A recorded drive as the loop hands it to a tracker: one segment per sample."""
+
+    segs: np.ndarray
+    """(n, NSEG) segment table (its angles chain)."""
+    t_ns: np.ndarray
+    """(n,) end time of each segment, ns."""
+    accel: np.ndarray
+    """(n, 4) measured accelerations of ACCEL_CHANNELS at those instants (NaN: missing)."""
+
+    @property
+    def sample_period_s(self) -> float:
+        return float(np.median(self.segs[:, SEG_H]))
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.segs[:, SEG_H].sum())
+
+
+class _Recorder:
+    """A Tracker that only keeps what the loop gives it (segments, times, accelerations)."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.resets = 0
+
+    def process(self, segs: np.ndarray, t_ns: np.ndarray, accel: np.ndarray) -> TrackerOutput:
+        self.parts.append((np.array(segs), np.array(t_ns), np.array(accel)))
+        return TrackerOutput()
+
+    def reset(self, y0: np.ndarray | None = None) -> None:
+        self.resets += 1
+
+
+def collect_drive(source) -> DriveData:
+    """Run ``source`` (a loop Source, e.g. bridges.sources.McapSource) through the loop's
+    input handling and return the segments and accelerations a tracker would see."""
+    rec = _Recorder()
+    TwinLoop(rec, [], LoopConfig()).run(source)
+    if not rec.parts:
+        raise CalibrationError("the drive holds no accelerometer data (no /sensors/accel "
+                               "blocks with speed and torque to integrate them)")
+    if rec.resets:
+        raise CalibrationError("the drive has a gap of more than a second; record one "
+                               "continuous drive")
+    segs = np.concatenate([p[0] for p in rec.parts])
+    accel = np.concatenate([p[2] for p in rec.parts])
+    if not np.isfinite(accel).any(axis=0).all():
+        missing = [c for c, ok in zip(ACCEL_CHANNELS, np.isfinite(accel).any(axis=0),
+                                      strict=True) if not ok]
+        raise CalibrationError(f"the drive lacks accelerometer channels {missing}")
+    return DriveData(np.ascontiguousarray(segs), np.concatenate([p[1] for p in rec.parts]),
+                     accel)
+
+
+def presettle_segments(seg: np.ndarray, duration_s: float) -> np.ndarray:
+    """Constant segments under ``seg``'s initial inputs, ending at its start angle."""
+    h = float(seg[SEG_H])
+    n = max(1, int(round(duration_s / h)))
+    w = float(seg[SEG_W0])
+    segs = np.empty((n, NSEG))
+    segs[:] = seg
+    segs[:, SEG_W1] = w
+    segs[:, SEG_TIN1] = seg[SEG_TIN0]
+    segs[:, SEG_TL1] = seg[SEG_TL0]
+    segs[:, SEG_PHI0] = seg[SEG_PHI0] - w * h * np.arange(n, 0, -1)
+    return segs
+
+
+def simulate_accel(params: SystemParams, drive: DriveData, clearance_m: float, *,
+                   max_step_s: float, presettle_s: float) -> np.ndarray:
+    """The model's gear-centre accelerations (n, 4) at the drive's sample instants."""
+    model = build_model(params)
+    first = drive.segs[0]
+    y = static_equilibrium(model, float(first[SEG_TIN0]), float(first[SEG_TL0]), clearance_m)
+    parts = [presettle_segments(first, presettle_s)] if presettle_s > 0 else []
+    segs = np.ascontiguousarray(np.concatenate(parts + [drive.segs]))
+    n = segs.shape[0]
+    aux, st, acc = np.empty((n, N_AUX)), np.empty((n, N_STATE)), np.empty((n, 4))
+    run_segments(y, segs, model.P, model.comp_p, model.comp_g, clearance_m, max_step_s,
+                 aux, st, acc)
+    if not np.all(np.isfinite(acc)):
+        return np.full((drive.segs.shape[0], 4), 1e6)  # diverged: a huge residual, no crash
+    return acc[n - drive.segs.shape[0]:]
+
+
+@dataclass
+class FitSettings:
+    max_step_s: float = 5e-6
+    """RK4 step of the fitted model: finer than the live twin's 25 us, since the fit is
+    offline and the step's own error would otherwise bias it (at 3500 rpm, 10 us put K_b
+    2 std off its truth, 5 us 0.1 std)."""
+    presettle_s: float = 0.3
+    skip_s: float = 0.2
+    """Start-up discarded from the residuals (the bearing modes decay in ~25 ms)."""
+    max_nfev: int = 40
+    diff_step: float = 1e-3
+    """Finite-difference step of the Jacobian in fit coordinates (0.1 % in a log factor)."""
+
+
+@dataclass
+class CalibrationResult:
+    knobs: list[Knob]
+    coords: np.ndarray
+    cov: np.ndarray
+    params: SystemParams
+    """The base parameters with the fitted physical values and the known clearance."""
+    fitted: dict[str, dict[str, float]]
+    residual_rms_m_per_s2: dict[str, float]
+    measured_rms_m_per_s2: dict[str, float]
+    nominal_residual_rms_m_per_s2: dict[str, float]
+    log_likelihood: float
+    iterations: int
+    evaluations: int
+    wall_s: float
+    status: str
+    residual: np.ndarray = field(repr=False)
+    """(m, 4) residuals after the start-up, for the spectrum."""
+    measured: np.ndarray = field(repr=False)
+    sample_rate_hz: float = 10000.0
+    sensor: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """What ``twin calibrate --json`` prints."""
+        return {"fitted": self.fitted, "residual_rms_m_per_s2": self.residual_rms_m_per_s2,
+                "log_likelihood": self.log_likelihood, "iterations": self.iterations,
+                "wall_s": self.wall_s}
+
+    def spectrum_bands(self, n_bands: int = 40) -> dict:
+        """Amplitude spectra of the measured signal and of the residual, per channel, as the
+        RMS amplitude in log-spaced bands (for the parameter file; the PNG shows them whole)."""
+        nyq = 0.5 * self.sample_rate_hz
+        edges = np.geomspace(10.0, nyq, n_bands + 1)
+        out = {"band_edges_hz": [round(float(e), 3) for e in edges]}
+        for j, ch in enumerate(ACCEL_CHANNELS):
+            for label, x in (("measured", self.measured), ("residual", self.residual)):
+                f, a = amplitude_spectrum(x[:, j], self.sample_rate_hz)
+                idx = np.digitize(f, edges) - 1
+                band = [float(np.sqrt(np.mean(a[idx == b] ** 2))) if np.any(idx == b) else 0.0
+                        for b in range(n_bands)]
+                out[f"{ch}_{label}_m_per_s2"] = [float(f"{v:.4g}") for v in band]
+        return out
+
+
+def _rms(x: np.ndarray) -> dict[str, float]:
+    return {ch: float(np.sqrt(np.nanmean(x[:, j] ** 2))) for j, ch in enumerate(ACCEL_CHANNELS)}
+
+
+class _Objective:
+    """Residuals of a coordinate vector; simulations cached on the physical coordinates."""
+
+    def __init__(self, base: SystemParams, drive: DriveData, clearance_m: float,
+                 knobs: list[Knob], settings: FitSettings) -> None:
+        self.base, self.drive, self.c, self.knobs, self.cfg = (base, drive, clearance_m, knobs,
+                                                               settings)
+        self.physical = np.array([k.kind != "sensor" for k in knobs])
+        skip = int(round(settings.skip_s / drive.sample_period_s))
+        if drive.segs.shape[0] - skip < 1000:
+            raise CalibrationError(
+                f"the drive is too short: {drive.duration_s:.2f} s; calibration needs at least "
+                f"{settings.skip_s + 0.1:.1f} s of accelerometer data")
+        self.keep = slice(skip, None)
+        meas = drive.accel[self.keep]
+        self.mask = np.isfinite(meas)
+        self.measured = np.where(self.mask, meas, 0.0)
+        self._cache: dict[tuple[float, ...], np.ndarray] = {}
+        self.evaluations = 0
+
+    def model_accel(self, x: np.ndarray) -> np.ndarray:
+        key = tuple(float(v) for v in x[self.physical])
+        acc = self._cache.get(key)
+        if acc is None:
+            if len(self._cache) > 16:
+                self._cache.clear()
+            params = apply_physical(self.base, self.knobs, x)
+            acc = simulate_accel(params, self.drive, self.c, max_step_s=self.cfg.max_step_s,
+                                 presettle_s=self.cfg.presettle_s)
+            self._cache[key] = acc
+            self.evaluations += 1
+        return SensorMap(self.knobs, x)(acc)[self.keep]
+
+    def residual_matrix(self, x: np.ndarray) -> np.ndarray:
+        return np.where(self.mask, self.measured - self.model_accel(x), 0.0)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.residual_matrix(x).ravel()
+
+
+def _hac_lags(drive: DriveData, keep: slice) -> int:
+    """Bandwidth of the long-run covariance: one shaft revolution of samples (the forced
+    response repeats with it), within [20, 2000]."""
+    w = float(np.median(drive.segs[keep, SEG_W0]))
+    rev = 2.0 * math.pi / max(w, 1e-3) / drive.sample_period_s
+    return int(min(2000, max(20, round(rev))))
+
+
+def _long_run_score_covariance(jac: np.ndarray, res: np.ndarray, lags: int) -> np.ndarray:
+    """Newey-West estimate of cov(J^T e) for residuals correlated in time over ``lags``.
+
+    ``jac`` (n_t * 4, p) in the residual's time-major order, ``res`` (n_t, 4)."""
+    n_t, p = res.shape[0], jac.shape[1]
+    g = np.einsum("tcp,tc->tp", jac.reshape(n_t, res.shape[1], p), res)
+    s = g.T @ g
+    for lag in range(1, min(lags, n_t - 1) + 1):
+        c = g[lag:].T @ g[:-lag]
+        s += (1.0 - lag / (lags + 1.0)) * (c + c.T)
+    return s
+
+
+def check_clearance_um(clearance_um: float) -> float:
+    """The known clearance in m, or CalibrationError if it is out of range."""
+    if not (math.isfinite(clearance_um) and 0.0 <= clearance_um < MAX_CLEARANCE_UM):
+        raise CalibrationError(f"--known-clearance-um {clearance_um:g} is out of range: "
+                               f"allowed [0, {MAX_CLEARANCE_UM:g})")
+    return clearance_um / 1e6
+
+
+def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: list[Knob],
+              settings: FitSettings | None = None) -> CalibrationResult:
+    """Fit ``knobs`` to ``drive`` with the bearing clearance held at ``clearance_m``."""
+    cfg = settings or FitSettings()
+    wall0 = time.perf_counter()
+    base = base.replace(**{"bearing.clearance_m": clearance_m,
+                           "estimator.clearance_prior_m": max(clearance_m, 1e-7)})
+    obj = _Objective(base, drive, clearance_m, knobs, cfg)
+    x0 = np.array([k.start for k in knobs], dtype=np.float64)
+    lo = np.array([k.lower for k in knobs])
+    hi = np.array([k.upper for k in knobs])
+    nominal = obj.residual_matrix(x0)
+    sol = least_squares(obj, x0, bounds=(lo, hi), method="trf", x_scale="jac",
+                        diff_step=cfg.diff_step, max_nfev=cfg.max_nfev)
+    res = obj.residual_matrix(sol.x)
+    m = int(obj.mask.sum())
+    dof = max(1, m - len(knobs))
+    s2 = float(np.sum(res**2)) / dof
+    jac = np.asarray(sol.jac)
+    a_inv = np.linalg.pinv(jac.T @ jac)
+    cov_white = s2 * a_inv
+    lags = _hac_lags(drive, obj.keep)
+    cov_hac = a_inv @ _long_run_score_covariance(jac, res, lags) @ a_inv
+    # the larger of the two: the classical one if the residual is white noise, the sandwich
+    # when the model leaves structure (lines, colour) in the residual
+    cov = cov_hac if np.trace(cov_hac) > np.trace(cov_white) else cov_white
+    std = np.sqrt(np.maximum(np.diag(cov_white), np.diag(cov_hac)))
+    fitted: dict[str, dict[str, float]] = {}
+    sensor: dict[str, float] = {}
+    for k, x, sx in zip(knobs, sol.x, std, strict=True):
+        v, sv = reported_value(base, k, float(x), float(sx))
+        if k.name == "sensor.delay":
+            v, sv = v * drive.sample_period_s, sv * drive.sample_period_s
+        fitted[k.name] = {"value": v, "std": sv, "unit": k.unit}
+        if k.kind == "sensor":
+            sensor[k.name] = v
+    params = apply_physical(base, knobs, sol.x)
+    params = params.replace(name=f"{base.name}-calibrated")
+    # Gaussian log-likelihood with each channel's residual variance at its ML value
+    ll = 0.0
+    for j in range(4):
+        nj = int(obj.mask[:, j].sum())
+        vj = float(np.sum(res[:, j] ** 2)) / max(1, nj)
+        ll += -0.5 * nj * (math.log(2.0 * math.pi * max(vj, 1e-300)) + 1.0)
+    measured = np.where(obj.mask, obj.measured, np.nan)
+    return CalibrationResult(
+        knobs=knobs, coords=sol.x, cov=cov, params=params, fitted=fitted,
+        residual_rms_m_per_s2=_rms(np.where(obj.mask, res, np.nan)),
+        measured_rms_m_per_s2=_rms(measured - np.nanmean(measured, axis=0)),
+        nominal_residual_rms_m_per_s2=_rms(np.where(obj.mask, nominal, np.nan)),
+        log_likelihood=ll, iterations=int(sol.njev or sol.nfev), evaluations=obj.evaluations,
+        wall_s=time.perf_counter() - wall0, status=str(sol.message), residual=res,
+        measured=obj.measured, sample_rate_hz=1.0 / drive.sample_period_s, sensor=sensor)
+
+
+def parameter_file(result: CalibrationResult, drive_path: str, clearance_m: float,
+                   fit_names: Iterable[str]) -> dict:
+    """The parameter file: SystemParams.to_dict() plus a ``calibration`` key, which
+    ``SystemParams.from_dict`` ignores (it reads only its own groups)."""
+    data = result.params.to_dict()
+    data["calibration"] = {
+        "drive": drive_path,
+        "known_clearance_m": clearance_m,
+        "method": "batch least squares over the model (scipy.optimize.least_squares, trf)",
+        "requested": list(fit_names),
+        **result.summary(),
+        "covariance_fit_coordinates": result.cov.tolist(),
+        "covariance_note": "the larger of s^2 (J^T J)^-1 and its Newey-West sandwich over "
+                           "one shaft revolution of lags (residuals correlated in time)",
+        "fit_coordinates": {k.name: float(x) for k, x in zip(result.knobs, result.coords,
+                                                               strict=True)},
+        "nominal_residual_rms_m_per_s2": result.nominal_residual_rms_m_per_s2,
+        "measured_rms_m_per_s2": result.measured_rms_m_per_s2,
+        "model_evaluations": result.evaluations,
+        "optimizer_status": result.status,
+        "sensor_corrections": result.sensor,
+        "residual_spectrum": result.spectrum_bands(),
+    }
+    return data

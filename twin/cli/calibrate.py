@@ -1,0 +1,142 @@
+"""``twin calibrate DRIVE.mcap --known-clearance-um C --out params.json``: fit the twin's
+uncertain parameters to a drive recorded while the bearing clearance was known (the
+commissioning workflow; method in twin/calibrate.py). The output is a parameter file for
+``--parameters`` of ``twin run``, ``replay`` and ``demo``, with the fit's values, their std and
+its quality under the key ``calibration``; a PNG of the residual spectrum goes next to it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import warnings
+
+from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, resolve
+from twin.params import load_parameters
+
+from . import CliError
+from .common import add_parameters_arg, positive_float, print_json
+
+RECOMMENDED_KEYS = ("recommended_fit", "recommended")
+"""Keys of ``twin study identifiability``'s summary.json that may hold the list to fit."""
+
+
+def add_parser(sub) -> None:
+    names = ", ".join(sorted(set(KNOBS) | set(GROUPS)))
+    p = sub.add_parser(
+        "calibrate", help="fit uncertain parameters to a drive at a known clearance",
+        description="Fit the twin's uncertain parameters (batch least squares of the model's "
+                    "accelerations against the drive's, scipy.optimize.least_squares) to a "
+                    "drive recorded while the bearing clearance was known, and write a "
+                    "parameter file for --parameters with the values, their std and the fit "
+                    "quality.")
+    p.add_argument("file", metavar="DRIVE.mcap", help="recorded drive (twin record, twin run)")
+    p.add_argument("--known-clearance-um", type=float, required=True, metavar="C",
+                   help="the driving bearing's clearance during the drive, [0, 1000) um")
+    p.add_argument("--out", required=True, metavar="PARAMS.json", help="parameter file to write")
+    p.add_argument("--fit", nargs="+", action="extend", default=None, metavar="NAME",
+                   help=f"parameters to fit (default: the identifiability study's "
+                        f"recommendation with --study-summary, else {' '.join(DEFAULT_FIT)}); "
+                        f"one of {names}")
+    p.add_argument("--study-summary", metavar="SUMMARY.json", default=None,
+                   help="summary.json of 'twin study identifiability': fit its recommended "
+                        "list when --fit is not given")
+    add_parameters_arg(p)
+    p.add_argument("--max-step-us", type=positive_float, default=5.0,
+                   help="RK4 step of the fitted model (default 5 us)")
+    p.add_argument("--skip-s", type=positive_float, default=0.2,
+                   help="start-up left out of the fit (default 0.2 s)")
+    p.add_argument("--max-evaluations", type=int, default=40,
+                   help="bound on the optimiser's residual evaluations (default 40)")
+    p.add_argument("--figure", action=argparse.BooleanOptionalAction, default=True,
+                   help="write the residual spectrum as PNG next to --out (default on)")
+    p.add_argument("--json", action="store_true", help="print the fit summary as JSON")
+
+
+def _names_to_fit(args: argparse.Namespace) -> list[str]:
+    if args.fit:
+        return list(args.fit)
+    if args.study_summary:
+        try:
+            with open(args.study_summary, encoding="utf-8") as fh:
+                summary = json.load(fh)
+        except (OSError, json.JSONDecodeError) as exc:
+            raise CliError(f"cannot read --study-summary {args.study_summary}: {exc}") from None
+        for key in RECOMMENDED_KEYS:
+            if isinstance(summary.get(key), list) and summary[key]:
+                return [str(n) for n in summary[key]]
+        raise CliError(f"{args.study_summary} has no {' or '.join(RECOMMENDED_KEYS)} list")
+    return list(DEFAULT_FIT)
+
+
+def figure_path(out: str) -> str:
+    root, _ = os.path.splitext(out)
+    return root + ".residual.png"
+
+
+def run(args: argparse.Namespace) -> int:
+    from twin.calibrate import (
+        FitSettings,
+        calibrate,
+        check_clearance_um,
+        collect_drive,
+        parameter_file,
+    )
+
+    clearance_m = check_clearance_um(args.known_clearance_um)
+    knobs = resolve(_names_to_fit(args))
+    if args.max_evaluations < 2:
+        raise CliError("--max-evaluations must be at least 2")
+    base = load_parameters(args.parameters)
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(out_dir):
+        raise CliError(f"output directory {out_dir} does not exist")
+    if not os.path.isfile(args.file):
+        raise CliError(f"no such file: {args.file}")
+
+    from bridges.mcap_io import NotMcapError
+    from bridges.sources import McapSource
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            source = McapSource(args.file)
+        except (FileNotFoundError, NotMcapError) as exc:
+            raise CliError(str(exc)) from None
+    try:
+        drive = collect_drive(source)
+    finally:
+        source.close()
+    settings = FitSettings(max_step_s=args.max_step_us * 1e-6, skip_s=args.skip_s,
+                           presettle_s=base.estimator.presettle_s,
+                           max_nfev=args.max_evaluations)
+    result = calibrate(drive, base, clearance_m, knobs, settings)
+    data = parameter_file(result, args.file, clearance_m, [k.name for k in knobs])
+    with open(args.out, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True, allow_nan=False)
+        fh.write("\n")
+    fig = None
+    if args.figure:
+        from twin.calibration_figure import residual_spectrum_figure
+
+        fig = residual_spectrum_figure(result, figure_path(args.out))
+    if args.json:
+        print_json(result.summary())
+        return 0
+    print(f"twin calibrate: {args.file}: {drive.duration_s:.2f} s at a known clearance of "
+          f"{args.known_clearance_um:g} um; {result.iterations} iterations, "
+          f"{result.evaluations} model runs, {result.wall_s:.1f} s ({result.status})")
+    for name, f in result.fitted.items():
+        rel = f" ({f['std'] / abs(f['value']) * 100:.2g} %)" if f["value"] else ""
+        print(f"  {name} = {f['value']:.6g} +/- {f['std']:.3g} {f['unit']}{rel}")
+    rms = ", ".join(f"{c} {v:.3g}" for c, v in result.residual_rms_m_per_s2.items())
+    nom = ", ".join(f"{c} {v:.3g}" for c, v in result.nominal_residual_rms_m_per_s2.items())
+    print(f"  residual RMS (m/s^2): {rms}; before the fit: {nom}")
+    if result.sensor:
+        print("  note: sensor corrections are recorded under calibration.sensor_corrections; "
+              "the twin's model does not apply them")
+    print(f"  wrote {args.out}" + (f" and {fig}" if fig else ""))
+    if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
+        print("  warning: some parameters are not identifiable from this drive (std not finite)")
+    return 0
