@@ -72,6 +72,9 @@ PHYSICAL_KNOBS: tuple[Knob, ...] = (
          "xi_m (Appendix B)"),
     _log("gears.ste_amplitude", ("gears.ste_amplitude_m",), "m",
          "e_a, the static transmission error amplitude (Eq. 26)"),
+    Knob("gears.bore_radius", "log", ("gears.bore_radius_m",), "m", 1.0, math.log(0.5),
+         math.log(1.6), 0.0, "r_int of the fillet-foundation term: sets the mesh stiffness "
+         "(each new value recomputes the tooth-compliance tables, ~1 s)"),
     Knob("gears.mass_eccentricity_pinion", "add", ("gears.mass_eccentricity_pinion_m",), "m",
          1e-6, 0.0, 1000.0, 1.0, "rho_p in um (fitted from 1 um: zero is a bound)"),
     Knob("gears.mass_eccentricity_gear", "add", ("gears.mass_eccentricity_gear_m",), "m",
@@ -85,12 +88,15 @@ SENSOR_KNOBS: tuple[Knob, ...] = (
                f"gain of channel {ch} (fitted as its log)") for ch in ACCEL_CHANNELS)
     + tuple(Knob(f"sensor.rotation.{gear}", "sensor", (), "deg", 1.0, -45.0, 45.0, 0.0,
                  f"rotation of the {gear}'s x-y sensor pair") for gear in ("pinion", "gear"))
+    + tuple(Knob(f"sensor.bias.{ch}", "sensor", (), "m/s^2", 1.0, -1e3, 1e3, 0.0,
+                 f"bias of channel {ch}") for ch in ACCEL_CHANNELS)
     + (Knob("sensor.delay", "sensor", (), "s", 1.0, -5.0, 5.0, 0.0,
             "delay of the accelerometer samples, fitted in sample periods"),)
 )
 
 KNOBS = {k.name: k for k in PHYSICAL_KNOBS + SENSOR_KNOBS}
 GROUPS = {"sensor.gain": tuple(f"sensor.gain.{ch}" for ch in ACCEL_CHANNELS),
+          "sensor.bias": tuple(f"sensor.bias.{ch}" for ch in ACCEL_CHANNELS),
           "sensor.rotation": ("sensor.rotation.pinion", "sensor.rotation.gear")}
 ALIASES = {f: k.name for k in PHYSICAL_KNOBS if len(k.fields) == 1 for f in k.fields}
 """The full field names are accepted too (``bearing.hertz_constant_N_per_m1p5``)."""
@@ -147,25 +153,29 @@ def reported_value(base: SystemParams, knob: Knob, x: float, std_x: float
         return _get(base, knob.fields[0]) + x * knob.unit_scale, std_x * knob.unit_scale
     if knob.name.startswith("sensor.gain"):
         return math.exp(x), math.exp(x) * std_x
-    return x, std_x  # rotation in deg, delay in sample periods (converted by the caller)
+    return x, std_x  # bias, rotation in deg, delay in sample periods (converted by the caller)
 
 
 class SensorMap:
     """Model accelerations -> what the accelerometers report, for given sensor coordinates.
 
-    a_meas = gain_ch * (R(theta_gear) a_model)(t - delay), R rotating each gear's (x, y) pair
-    counter-clockwise. The delay is applied as a phase shift in the frequency domain (exact for
-    a band-limited signal, smooth in the delay); it wraps at the start of the record, which the
-    fit discards as start-up.
+    a_meas = gain_ch * (R(-theta_gear) a_model)(t - delay) + bias_ch: theta turns each gear's
+    x-y sensor pair counter-clockwise, so a fixed vector reads turned by -theta (the plant's
+    convention, twin.sensors.SensorModel). The delay is applied as a phase shift in the
+    frequency domain (exact for a band-limited signal, smooth in the delay); it wraps at the
+    start of the record, which the fit discards as start-up.
     """
 
     def __init__(self, knobs: list[Knob], coords: np.ndarray) -> None:
         self.gain = np.ones(len(ACCEL_CHANNELS))
         self.rotation_rad = [0.0, 0.0]
         self.delay_samples = 0.0
+        self.bias = np.zeros(len(ACCEL_CHANNELS))
         for knob, x in zip(knobs, coords, strict=True):
             if knob.name.startswith("sensor.gain."):
                 self.gain[ACCEL_CHANNELS.index(knob.name.rsplit(".", 1)[1])] = math.exp(x)
+            elif knob.name.startswith("sensor.bias."):
+                self.bias[ACCEL_CHANNELS.index(knob.name.rsplit(".", 1)[1])] = float(x)
             elif knob.name.startswith("sensor.rotation."):
                 self.rotation_rad[0 if knob.name.endswith("pinion") else 1] = math.radians(x)
             elif knob.name == "sensor.delay":
@@ -177,10 +187,10 @@ class SensorMap:
             if th:
                 c, s = math.cos(th), math.sin(th)
                 x, y = out[:, 2 * pair].copy(), out[:, 2 * pair + 1].copy()
-                out[:, 2 * pair], out[:, 2 * pair + 1] = c * x - s * y, s * x + c * y
+                out[:, 2 * pair], out[:, 2 * pair + 1] = c * x + s * y, -s * x + c * y
         if self.delay_samples:
             n = out.shape[0]
             f = np.fft.rfftfreq(n)  # cycles per sample
             shift = np.exp(-2j * math.pi * f * self.delay_samples)
             out = np.fft.irfft(np.fft.rfft(out, axis=0) * shift[:, None], n=n, axis=0)
-        return out * self.gain
+        return out * self.gain + self.bias

@@ -1,0 +1,116 @@
+"""``twin calibrate``: a plant whose bearing Hertz constant is 20 % off the catalogue value is
+calibrated back to its truth within the reported uncertainty; bad input gives one-line errors."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from bridges.mcap_io import McapWriter
+from twin.cli import main
+from twin.params import load_parameters, song2025
+from twin.signals import SpeedSample, TorqueSample
+
+TRUE_KB = 1.2 * song2025().bearing.hertz_constant_N_per_m1p5
+NOISE = 0.1
+
+
+@pytest.fixture(scope="module")
+def drive(tmp_path_factory):
+    """1.5 s at 3500 rpm, clearance 10 um, a plant with K_b x1.2 (5 us steps, its own noise)."""
+    out = tmp_path_factory.mktemp("calib") / "kb.mcap"
+    assert main(["record", "--profile", "constant", "--speed-rpm", "3500", "--duration-s", "1.5",
+                 "--bearing-clearance-um", "10", "--seed", "11", "--accel-noise-rms", f"{NOISE}",
+                 "--set", f"bearing.hertz_constant_N_per_m1p5={TRUE_KB!r}",
+                 "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def fitted(drive, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fit") / "params.json"
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["calibrate", str(drive), "--known-clearance-um", "10", "--out", str(out),
+                   "--fit", "bearing.hertz_constant", "driven_support.stiffness", "--json"])
+    assert rc == 0
+    return out, json.loads(buf.getvalue())
+
+
+def test_the_hertz_constant_is_recovered_within_its_two_sigma(fitted):
+    _, summary = fitted
+    kb = summary["fitted"]["bearing.hertz_constant"]
+    err = kb["value"] - TRUE_KB
+    assert abs(err) <= 2.0 * kb["std"], (kb, TRUE_KB)
+    # a sane std: far below the 20 % it started from, not below what 1.3 s of 0.1 m/s^2
+    # noise can tell (relative 1e-6 would be a numerical artefact)
+    assert 1e-6 < kb["std"] / TRUE_KB < 1e-2
+    # the support was right all along: found where it is
+    sup = summary["fitted"]["driven_support.stiffness"]
+    assert abs(sup["value"] - 1e8) <= 2.0 * sup["std"] + 1e-4 * 1e8
+    # with the right parameters what is left is the sensor's white noise
+    for ch, rms in summary["residual_rms_m_per_s2"].items():
+        assert 0.8 * NOISE < rms < 2.0 * NOISE, (ch, rms)
+    assert summary["iterations"] >= 1 and summary["wall_s"] > 0
+    assert math.isfinite(summary["log_likelihood"])
+
+
+def test_the_parameter_file_loads_and_carries_the_fit(fitted):
+    path, summary = fitted
+    params = load_parameters(str(path))
+    assert params.bearing.hertz_constant_N_per_m1p5 == pytest.approx(
+        summary["fitted"]["bearing.hertz_constant"]["value"], rel=1e-12)
+    assert params.bearing.clearance_m == pytest.approx(10e-6)
+    data = json.loads(path.read_text())
+    cal = data["calibration"]
+    # the fit explains the drive: before it, the 20 % error left residuals far above noise
+    assert max(cal["nominal_residual_rms_m_per_s2"].values()) > 20 * NOISE
+    bands = cal["residual_spectrum"]
+    assert len(bands["a_xp_residual_m_per_s2"]) == len(bands["band_edges_hz"]) - 1
+    assert path.with_suffix("").as_posix().endswith("params")
+    assert (path.parent / "params.residual.png").stat().st_size > 10000
+
+
+def _one_line_error(capsys, argv) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err and "\n" not in err and "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("clearance", ["-1", "1000", "nan"])
+def test_a_clearance_out_of_range_is_a_one_line_error(drive, tmp_path, capsys, clearance):
+    err = _one_line_error(capsys, ["calibrate", str(drive), "--known-clearance-um", clearance,
+                                   "--out", str(tmp_path / "p.json")])
+    assert "out of range" in err
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_bad_inputs_are_one_line_errors(drive, tmp_path, capsys):
+    out = str(tmp_path / "p.json")
+    err = _one_line_error(capsys, ["calibrate", str(tmp_path / "missing.mcap"),
+                                   "--known-clearance-um", "10", "--out", out])
+    assert "no such file" in err
+    err = _one_line_error(capsys, ["calibrate", str(drive), "--known-clearance-um", "10",
+                                   "--out", out, "--fit", "bearing.stiffnes"])
+    assert "unknown parameter to fit 'bearing.stiffnes'" in err
+    not_mcap = tmp_path / "notes.mcap"
+    not_mcap.write_text("not a recording")
+    _one_line_error(capsys, ["calibrate", str(not_mcap), "--known-clearance-um", "10",
+                             "--out", out])
+    # speed and torque but no accelerometers
+    silent = tmp_path / "silent.mcap"
+    with McapWriter(str(silent)) as w:
+        for k in range(200):
+            t = k * 1_000_000
+            w.write(SpeedSample(t_ns=t, speed_rpm=3500.0, angle_rad=None))
+            w.write(TorqueSample(t_ns=t, input_torque_Nm=300.0, load_torque_Nm=300.0))
+    err = _one_line_error(capsys, ["calibrate", str(silent), "--known-clearance-um", "10",
+                                   "--out", out])
+    assert "accelerometer" in err
+    assert not (tmp_path / "p.json").exists()
