@@ -161,6 +161,10 @@ class FitSettings:
     skip_s: float = 0.2
     """Start-up discarded from the residuals (the bearing modes decay in ~25 ms)."""
     max_nfev: int = 40
+    tolerance: float = 1e-6
+    """ftol and xtol of least_squares: a relative change of 1e-6 in the cost or the
+    coordinates is far below the std of any fitted value (scipy's default 1e-8 spent a third
+    of the model runs of a 15-knob fit on the last digits)."""
     diff_step: float = 1e-3
     """Finite-difference step of the Jacobian in fit coordinates (0.1 % in a log factor)."""
 
@@ -295,7 +299,8 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
     hi = np.array([k.upper for k in knobs])
     nominal = obj.residual_matrix(x0)
     sol = least_squares(obj, x0, bounds=(lo, hi), method="trf", x_scale="jac",
-                        diff_step=cfg.diff_step, max_nfev=cfg.max_nfev)
+                        diff_step=cfg.diff_step, max_nfev=cfg.max_nfev,
+                        ftol=cfg.tolerance, xtol=cfg.tolerance)
     res = obj.residual_matrix(sol.x)
     m = int(obj.mask.sum())
     dof = max(1, m - len(knobs))

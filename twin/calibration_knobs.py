@@ -100,6 +100,23 @@ GROUPS = {"sensor.gain": tuple(f"sensor.gain.{ch}" for ch in ACCEL_CHANNELS),
           "sensor.rotation": ("sensor.rotation.pinion", "sensor.rotation.gear")}
 ALIASES = {f: k.name for k in PHYSICAL_KNOBS if len(k.fields) == 1 for f in k.fields}
 """The full field names are accepted too (``bearing.hertz_constant_N_per_m1p5``)."""
+STUDY_NAMES = {
+    "hertz_constant": "bearing.hertz_constant", "support_kx": "driven_support.stiffness_x",
+    "support_ky": "driven_support.stiffness_y", "mesh_damping": "gears.mesh_damping_ratio",
+    "ste_amplitude": "gears.ste_amplitude", "eccentricity_pinion":
+    "gears.mass_eccentricity_pinion", "eccentricity_gear": "gears.mass_eccentricity_gear",
+    "gravity_direction": "loads.gravity_direction", "turn_pinion": "sensor.rotation.pinion",
+    "turn_gear": "sensor.rotation.gear", "delay": "sensor.delay",
+    **{f"gain_{ch}": f"sensor.gain.{ch}" for ch in ACCEL_CHANNELS},
+}
+"""Parameter names of ``twin study identifiability`` (twin/study/identifiability.py) -> knobs;
+its ``clearance`` is known during commissioning and not fitted."""
+
+
+def from_study(names: list[str]) -> list[str]:
+    """Knob names for the study's recommended list (unknown names kept, so resolve() names
+    them in its error)."""
+    return [STUDY_NAMES.get(n, n) for n in names if n != "clearance"]
 
 DEFAULT_FIT = ("bearing.hertz_constant", "driven_support.stiffness")
 """Fitted when neither ``--fit`` nor an identifiability summary says otherwise: the two

@@ -3,6 +3,8 @@ calibrated back to its truth within the reported uncertainty; bad input gives on
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 
@@ -30,14 +32,17 @@ def drive(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fitted(drive, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fit") / "params.json"
-    import contextlib
-    import io
-
+    """Fitted without --fit: the list comes from an identifiability study's summary.json."""
+    tmp = tmp_path_factory.mktemp("fit")
+    out = tmp / "params.json"
+    study = tmp / "summary.json"
+    study.write_text(json.dumps({"recommended": {
+        "augment": ["clearance"], "calibrate": ["clearance", "hertz_constant", "support_kx",
+                                                "support_ky"]}}))
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = main(["calibrate", str(drive), "--known-clearance-um", "10", "--out", str(out),
-                   "--fit", "bearing.hertz_constant", "driven_support.stiffness", "--json"])
+                   "--study-summary", str(study), "--json"])
     assert rc == 0
     return out, json.loads(buf.getvalue())
 
@@ -50,9 +55,13 @@ def test_the_hertz_constant_is_recovered_within_its_two_sigma(fitted):
     # a sane std: far below the 20 % it started from, not below what 1.3 s of 0.1 m/s^2
     # noise can tell (relative 1e-6 would be a numerical artefact)
     assert 1e-6 < kb["std"] / TRUE_KB < 1e-2
-    # the support was right all along: found where it is
-    sup = summary["fitted"]["driven_support.stiffness"]
-    assert abs(sup["value"] - 1e8) <= 2.0 * sup["std"] + 1e-4 * 1e8
+    # the study's list, less the clearance (known), was fitted
+    assert set(summary["fitted"]) == {"bearing.hertz_constant", "driven_support.stiffness_x",
+                                      "driven_support.stiffness_y"}
+    # the supports were right all along: found where they are
+    for axis in "xy":
+        sup = summary["fitted"][f"driven_support.stiffness_{axis}"]
+        assert abs(sup["value"] - 1e8) <= 2.0 * sup["std"] + 1e-4 * 1e8
     # with the right parameters what is left is the sensor's white noise
     for ch, rms in summary["residual_rms_m_per_s2"].items():
         assert 0.8 * NOISE < rms < 2.0 * NOISE, (ch, rms)

@@ -12,14 +12,23 @@ import math
 import os
 import warnings
 
-from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, resolve
+from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, from_study, resolve
 from twin.params import load_parameters
 
 from . import CliError
 from .common import add_parameters_arg, positive_float, print_json
 
-RECOMMENDED_KEYS = ("recommended_fit", "recommended")
-"""Keys of ``twin study identifiability``'s summary.json that may hold the list to fit."""
+
+def recommended_from_summary(summary: dict) -> list[str] | None:
+    """The list to fit from ``twin study identifiability``'s summary.json: its
+    ``recommended.calibrate`` (the study's names, mapped to knobs), or a plain list under
+    ``recommended``; None when it has neither."""
+    rec = summary.get("recommended")
+    if isinstance(rec, dict):
+        rec = rec.get("calibrate")
+    if isinstance(rec, list) and rec:
+        return from_study([str(n) for n in rec])
+    return None
 
 
 def add_parser(sub) -> None:
@@ -63,10 +72,10 @@ def _names_to_fit(args: argparse.Namespace) -> list[str]:
                 summary = json.load(fh)
         except (OSError, json.JSONDecodeError) as exc:
             raise CliError(f"cannot read --study-summary {args.study_summary}: {exc}") from None
-        for key in RECOMMENDED_KEYS:
-            if isinstance(summary.get(key), list) and summary[key]:
-                return [str(n) for n in summary[key]]
-        raise CliError(f"{args.study_summary} has no {' or '.join(RECOMMENDED_KEYS)} list")
+        names = recommended_from_summary(summary) if isinstance(summary, dict) else None
+        if not names:
+            raise CliError(f"{args.study_summary} has no recommended.calibrate list")
+        return names
     return list(DEFAULT_FIT)
 
 
