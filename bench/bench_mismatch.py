@@ -52,8 +52,8 @@ EA = 20e-6
 CALIBRATION_FIT = (
     "bearing.hertz_constant", "driven_support.stiffness_x", "driven_support.stiffness_y",
     "gears.mesh_damping_ratio", "gears.ste_amplitude", "gears.mass_eccentricity_pinion",
-    "gears.mass_eccentricity_gear", "loads.gravity_direction", "sensor.gain",
-    "sensor.rotation", "sensor.delay")
+    "gears.mass_eccentricity_gear", "loads.gravity_direction", "gears.bore_radius",
+    "sensor.gain", "sensor.rotation", "sensor.delay")
 """What the bench asks ``twin calibrate`` to fit: every physical knob a case varies that the
 model can represent, plus the sensor map, so that a sensor fault does not bias the physics."""
 COMMISSIONING = dict(profile="constant", speed_rpm=3500.0, duration_s=2.0, clearance_um=10.0,
@@ -223,7 +223,7 @@ def score(estimates: list, truth: dict[int, tuple[float, float]], t_start_ns: in
     }
 
 
-def run_case(case: Case) -> dict:
+def run_case(case: Case, fit: tuple[str, ...] = CALIBRATION_FIT) -> dict:
     """Both replays of one case (in a worker process)."""
     wall0 = time.perf_counter()
     out: dict = {"case": case.name, "plant": case.sets + case.sensor_flags,
@@ -251,7 +251,7 @@ def run_case(case: Case) -> dict:
             pfile = os.path.join(tmp, "calibrated.json")
             fit = json.loads(_twin(["calibrate", com, "--known-clearance-um",
                                     f"{cm['clearance_um']:g}", "--out", pfile, "--no-figure",
-                                    "--json", "--fit", *CALIBRATION_FIT]))
+                                    "--json", "--fit", *fit]))
             out["calibration"] = fit
             est, wall = replay(mon, pfile)
             out["calibrated"] = score(est, truth, t_start) | {"replay_wall_s": wall}
@@ -324,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="cases in parallel processes")
     ap.add_argument("--only", nargs="+", default=None, metavar="TEXT",
                     help="only cases whose name contains one of these")
+    ap.add_argument("--fit", nargs="+", default=list(CALIBRATION_FIT), metavar="NAME",
+                    help="what twin calibrate fits (default: the physical and sensor knobs)")
     ap.add_argument("--json", default="bench_mismatch.json", metavar="FILE",
                     help="results file (default bench_mismatch.json)")
     args = ap.parse_args(argv)
@@ -337,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     wall0 = time.perf_counter()
     results: dict[str, dict] = {}
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {pool.submit(run_case, c): c for c in todo}
+        futures = {pool.submit(run_case, c, tuple(args.fit)): c for c in todo}
         for f in as_completed(futures):
             r = f.result()
             results[r["case"]] = r
@@ -350,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"total wall {time.perf_counter() - wall0:.0f} s with {args.jobs} jobs; "
           f"{yardstick_line(y1)} (before: {y0 * 1e3:.1f} ms)")
     with open(args.json, "w", encoding="utf-8") as fh:
-        json.dump({"yardstick_s": [y0, y1], "fit": list(CALIBRATION_FIT),
+        json.dump({"yardstick_s": [y0, y1], "fit": list(args.fit),
                    "commissioning": COMMISSIONING, "cases": [asdict(c) for c in todo],
                    "results": ordered}, fh, indent=2, default=str)
     print(f"wrote {args.json}")
