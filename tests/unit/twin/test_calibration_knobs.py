@@ -50,3 +50,15 @@ def test_sensor_map_gain_bias_rotation_and_fractional_delay_against_closed_forms
     knobs = resolve(["sensor.gain.a_yg", "sensor.bias.a_xp"])
     out = SensorMap(knobs, np.array([math.log(1.05), 0.3]))(np.tile([1.0, 0.0, 1.0, 2.0], (4, 1)))
     assert np.allclose(out, [1.3, 0.0, 1.0, 2.1], atol=1e-15)
+
+
+def test_every_parameter_of_the_identifiability_study_but_the_clearance_is_a_knob():
+    from twin.study.identifiability import PARAMETERS
+
+    names = [p.name for p in PARAMETERS]
+    knobs = resolve(from_study(names))
+    assert len(knobs) == len(names) - 1
+    by_path = {p.path: p.name for p in PARAMETERS if p.path and p.name != "clearance"}
+    for knob in knobs:
+        for f in knob.fields:
+            assert f in by_path  # the same physical parameter as the study's
