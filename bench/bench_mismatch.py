@@ -344,6 +344,10 @@ def main(argv: list[str] | None = None) -> int:
             r = f.result()
             results[r["case"]] = r
             print(f"  done: {r['case']} ({r.get('wall_s', 0.0):.0f} s)", flush=True)
+            for row in table_rows([r]):
+                print("    " + " | ".join(x for x in row if x), flush=True)
+            _write(args.json, [y0], args.fit, todo, [results[c.name] for c in todo
+                                                     if c.name in results])
     ordered = [results[c.name] for c in todo]
     y1 = yardstick_s()
     print_table(table_rows(ordered), f"bench_mismatch ({'quick' if args.quick else 'full'}): "
@@ -351,12 +355,18 @@ def main(argv: list[str] | None = None) -> int:
                 f"drive at 10 um")
     print(f"total wall {time.perf_counter() - wall0:.0f} s with {args.jobs} jobs; "
           f"{yardstick_line(y1)} (before: {y0 * 1e3:.1f} ms)")
-    with open(args.json, "w", encoding="utf-8") as fh:
-        json.dump({"yardstick_s": [y0, y1], "fit": list(args.fit),
-                   "commissioning": COMMISSIONING, "cases": [asdict(c) for c in todo],
-                   "results": ordered}, fh, indent=2, default=str)
+    _write(args.json, [y0, y1], args.fit, todo, ordered)
     print(f"wrote {args.json}")
     return 0
+
+
+def _write(path: str, yardsticks: list[float], fit: list[str], todo: list[Case],
+           results: list[dict]) -> None:
+    """The results so far (rewritten after every case, so a stopped run keeps them)."""
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump({"yardstick_s": yardsticks, "fit": list(fit), "commissioning": COMMISSIONING,
+                   "cases": [asdict(c) for c in todo], "results": results}, fh, indent=2,
+                  default=str)
 
 
 if __name__ == "__main__":
