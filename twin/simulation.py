@@ -18,7 +18,8 @@ from scipy.optimize import root
 from .bearing import static_deflection_m
 from .drives import Drive
 from .integrate import run_segments
-from .model import (
+from .layout import (
+    ACC_NAMES,
     ACOEF,
     AUX_NAMES,
     BCOEF,
@@ -26,20 +27,11 @@ from .model import (
     GY,
     N_AUX,
     N_STATE,
-    NSEG,
-    SEG_H,
-    SEG_PHI0,
-    SEG_TIN0,
-    SEG_TIN1,
-    SEG_TL0,
-    SEG_TL1,
-    SEG_W0,
-    SEG_W1,
-    Model,
+    STATE_NAMES,
+    make_segments,
 )
-
-ACC_NAMES = ("a_xp", "a_yp", "a_xg", "a_yg")
-STATE_NAMES = ("x_p_m", "y_p_m", "x_g_m", "y_g_m", "s_m", "vx_p", "vy_p", "vx_g", "vy_g", "vs")
+from .model import Model
+from .results import Columns
 
 
 def segment_table(drive: Drive, t_start_s: float, n: int, dt_s: float,
@@ -47,12 +39,8 @@ def segment_table(drive: Drive, t_start_s: float, n: int, dt_s: float,
     """Segments of one sample period each from ``t_start_s``; also the angle at their end."""
     t = t_start_s + dt_s * np.arange(n + 1)
     w, phi, t_in, t_load = drive.sample(t, phi0_rad)
-    segs = np.empty((n, NSEG))
-    segs[:, SEG_H] = dt_s
-    segs[:, SEG_PHI0] = phi[:-1]
-    segs[:, SEG_W0], segs[:, SEG_W1] = w[:-1], w[1:]
-    segs[:, SEG_TIN0], segs[:, SEG_TIN1] = t_in[:-1], t_in[1:]
-    segs[:, SEG_TL0], segs[:, SEG_TL1] = t_load[:-1], t_load[1:]
+    segs = make_segments(dt_s, phi[:-1], w[:-1], w[1:], t_in[:-1], t_in[1:], t_load[:-1],
+                         t_load[1:])
     return segs, float(phi[-1])
 
 
@@ -62,6 +50,22 @@ def static_equilibrium(model: Model, input_torque_Nm: float, load_torque_Nm: flo
 
     Solved in scaled units (0.1 mm, kN) from a guess built from the bearing's static
     deflection, so that the clearance's zero-stiffness band does not stall the solver.
+
+    Parameters
+    ----------
+    model : Model
+        The compiled model (:func:`twin.model.build_model`).
+    input_torque_Nm, load_torque_Nm : float
+        T_1 and T_2 held constant.
+    clearance_m : float, optional
+        Bearing clearance instead of the model's.
+    phi_rad : float
+        Nominal pinion angle (the ball positions depend on it).
+
+    Returns
+    -------
+    numpy.ndarray
+        The state (N_STATE,): displacements and s at rest, rates zero.
     """
     g = model.params.gears
     clearance = model.clearance_m if clearance_m is None else clearance_m
@@ -107,8 +111,13 @@ def static_equilibrium(model: Model, input_torque_Nm: float, load_torque_Nm: flo
 
 
 @dataclass
-class SimulationResult:
-    """Samples at the end of each sample period (data time ``t_s`` from the drive's start)."""
+class SimulationResult(Columns):
+    """Samples at the end of each sample period (data time ``t_s`` from the drive's start).
+
+    ``keys()`` lists the fields (time, the model's derived outputs, the state and the
+    gear-centre accelerations), ``units`` their units; ``result["dte_m"]`` is one field, and
+    ``to_dict()`` / ``to_pandas()`` give them all.
+    """
 
     model_kind: str
     speed_rpm: float
@@ -122,7 +131,15 @@ class SimulationResult:
     simulated_s: float
     """Data time integrated, settling included."""
 
+    def keys(self) -> list[str]:
+        return ["t_s", *AUX_NAMES, *STATE_NAMES, *ACC_NAMES]
+
+    def __len__(self) -> int:
+        return self.t_s.size
+
     def __getitem__(self, name: str) -> np.ndarray:
+        if name == "t_s":
+            return self.t_s
         if name in AUX_NAMES:
             return self.aux[:, AUX_NAMES.index(name)]
         if name in ACC_NAMES:
@@ -149,7 +166,36 @@ def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float =
     """Integrate ``settle_s + duration_s`` of the drive; keep the last ``duration_s``.
 
     Starts from the static equilibrium under the drive's mean torques unless ``y0`` is given.
-    ``progress`` is called with the fraction done after each chunk.
+    :func:`twin.simulate` is the same from a parameter set.
+
+    Parameters
+    ----------
+    model : Model
+        The compiled model.
+    drive : Drive
+        Speed and torques over data time.
+    duration_s, settle_s : float
+        Data time kept, after ``settle_s`` integrated and discarded.
+    sample_rate_hz : float
+        Output clock; each sample period is one input segment.
+    clearance_m : float, optional
+        Bearing clearance instead of the model's.
+    max_step_s : float, optional
+        Largest RK4 step instead of ``model.solver.max_step_s``.
+    y0 : numpy.ndarray, optional
+        Start state instead of the static equilibrium.
+    progress : callable, optional
+        Called with the fraction done after each chunk of ``chunk_s``.
+
+    Returns
+    -------
+    SimulationResult
+        The samples at the end of each sample period, by field name.
+
+    Raises
+    ------
+    FloatingPointError
+        When the integration diverges (a step too large).
     """
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be positive, got {duration_s!r}")
@@ -158,7 +204,7 @@ def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float =
     if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
         raise ValueError(f"sample_rate_hz must be positive, got {sample_rate_hz!r}")
     clearance = model.clearance_m if clearance_m is None else clearance_m
-    h_max = model.params.solver.max_step_s if max_step_s is None else max_step_s
+    h_max = model.solver.max_step_s if max_step_s is None else max_step_s
     dt = 1.0 / sample_rate_hz
     n_settle = int(round(settle_s * sample_rate_hz))
     n_keep = int(round(duration_s * sample_rate_hz))
