@@ -342,12 +342,12 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
         measured=obj.measured, sample_rate_hz=1.0 / drive.sample_period_s, sensor=sensor)
 
 
-def parameter_file(result: CalibrationResult, drive_path: str, clearance_m: float,
-                   fit_names: Iterable[str]) -> dict:
-    """The parameter file: SystemParams.to_dict() plus a ``calibration`` key, which
-    ``SystemParams.from_dict`` ignores (it reads only its own groups)."""
-    data = result.params.to_dict()
-    data["calibration"] = {
+def calibration_record(result: CalibrationResult, drive_path: str, clearance_m: float,
+                       fit_names: Iterable[str]) -> dict:
+    """What the fit found and how well, for the file beside the parameter file (the parameter
+    file itself is ``result.params.to_json()``: ``SystemParams.from_dict`` rejects unknown
+    groups, so the calibration's record cannot ride inside it)."""
+    return {
         "drive": drive_path,
         "known_clearance_m": clearance_m,
         "method": "batch least squares over the model (scipy.optimize.least_squares, trf)",
@@ -365,4 +365,3 @@ def parameter_file(result: CalibrationResult, drive_path: str, clearance_m: floa
         "sensor_corrections": result.sensor,
         "residual_spectrum": result.spectrum_bands(),
     }
-    return data

@@ -75,8 +75,8 @@ def test_the_parameter_file_loads_and_carries_the_fit(fitted):
     assert params.bearing.hertz_constant_N_per_m1p5 == pytest.approx(
         summary["fitted"]["bearing.hertz_constant"]["value"], rel=1e-12)
     assert params.bearing.clearance_m == pytest.approx(10e-6)
-    data = json.loads(path.read_text())
-    cal = data["calibration"]
+    cal = json.loads((path.parent / "params.calibration.json").read_text())
+    assert cal["fitted"] == summary["fitted"]
     # the fit explains the drive: before it, the 20 % error left residuals far above noise
     assert max(cal["nominal_residual_rms_m_per_s2"].values()) > 20 * NOISE
     bands = cal["residual_spectrum"]

@@ -1,8 +1,9 @@
 """``twin calibrate DRIVE.mcap --known-clearance-um C --out params.json``: fit the twin's
 uncertain parameters to a drive recorded while the bearing clearance was known (the
 commissioning workflow; method in twin/calibrate.py). The output is a parameter file for
-``--parameters`` of ``twin run``, ``replay`` and ``demo``, with the fit's values, their std and
-its quality under the key ``calibration``; a PNG of the residual spectrum goes next to it."""
+``--parameters`` of ``twin run``, ``replay`` and ``demo`` holding the fitted values; beside it
+PARAMS.calibration.json (values with std, fit quality, residual spectrum bands) and
+PARAMS.residual.png (the residual spectrum against the measured one)."""
 
 from __future__ import annotations
 
@@ -84,13 +85,19 @@ def figure_path(out: str) -> str:
     return root + ".residual.png"
 
 
+def record_path(out: str) -> str:
+    """The calibration's record beside the parameter file: PARAMS.calibration.json."""
+    root, _ = os.path.splitext(out)
+    return root + ".calibration.json"
+
+
 def run(args: argparse.Namespace) -> int:
     from twin.calibrate import (
         FitSettings,
         calibrate,
+        calibration_record,
         check_clearance_um,
         collect_drive,
-        parameter_file,
     )
 
     clearance_m = check_clearance_um(args.known_clearance_um)
@@ -121,9 +128,12 @@ def run(args: argparse.Namespace) -> int:
                            presettle_s=base.estimator.presettle_s,
                            max_nfev=args.max_evaluations)
     result = calibrate(drive, base, clearance_m, knobs, settings)
-    data = parameter_file(result, args.file, clearance_m, [k.name for k in knobs])
+    record = calibration_record(result, args.file, clearance_m, [k.name for k in knobs])
+    record["parameter_file"] = os.path.basename(args.out)
     with open(args.out, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2, sort_keys=True, allow_nan=False)
+        fh.write(result.params.to_json() + "\n")
+    with open(record_path(args.out), "w", encoding="utf-8") as fh:
+        json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
         fh.write("\n")
     fig = None
     if args.figure:
@@ -143,9 +153,9 @@ def run(args: argparse.Namespace) -> int:
     nom = ", ".join(f"{c} {v:.3g}" for c, v in result.nominal_residual_rms_m_per_s2.items())
     print(f"  residual RMS (m/s^2): {rms}; before the fit: {nom}")
     if result.sensor:
-        print("  note: sensor corrections are recorded under calibration.sensor_corrections; "
-              "the twin's model does not apply them")
-    print(f"  wrote {args.out}" + (f" and {fig}" if fig else ""))
+        print("  note: sensor corrections are recorded as sensor_corrections in "
+              f"{record_path(args.out)}; the twin's model does not apply them")
+    print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
     if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
         print("  warning: some parameters are not identifiable from this drive (std not finite)")
     return 0
