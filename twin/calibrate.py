@@ -139,7 +139,11 @@ def simulate_accel(params: SystemParams, drive: DriveData, clearance_m: float, *
     """The model's gear-centre accelerations (n, 4) at the drive's sample instants."""
     model = build_model(params)
     first = drive.segs[0]
-    y = static_equilibrium(model, float(first[SEG_TIN0]), float(first[SEG_TL0]), clearance_m)
+    try:
+        y = static_equilibrium(model, float(first[SEG_TIN0]), float(first[SEG_TL0]),
+                               clearance_m)
+    except RuntimeError:  # a trial point without a static balance: a huge residual
+        return np.full((drive.segs.shape[0], 4), 1e6)
     parts = [presettle_segments(first, presettle_s)] if presettle_s > 0 else []
     segs = np.ascontiguousarray(np.concatenate(parts + [drive.segs]))
     n = segs.shape[0]
