@@ -161,6 +161,7 @@ MINIMAL = {
     "tvms": [], "simulate": [], "inspect": ["x.mcap"], "study": ["paper", "--out", "d"],
     "plant": [], "run": [], "replay": ["x.mcap"], "demo": [], "fleet": ["fleet.toml"],
     "status": [],
+    "calibrate": ["x.mcap", "--known-clearance-um", "10", "--out", "p.json"],
     "record": ["--profile", "constant", "--speed-rpm", "1000", "--duration-s", "1", "--out",
                "x.mcap"],
 }

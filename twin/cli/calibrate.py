@@ -17,7 +17,7 @@ from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, from_study, resol
 from twin.params import load_parameters
 
 from . import CliError
-from .common import add_parameters_arg, positive_float, print_json
+from .common import add_parameters_arg, check_output_path, positive_float, print_json
 
 
 def recommended_from_summary(summary: dict) -> list[str] | None:
@@ -105,9 +105,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_evaluations < 2:
         raise CliError("--max-evaluations must be at least 2")
     base = load_parameters(args.parameters)
-    out_dir = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(out_dir):
-        raise CliError(f"output directory {out_dir} does not exist")
+    check_output_path(args.out, "--out")
     if not os.path.isfile(args.file):
         raise CliError(f"no such file: {args.file}")
 
