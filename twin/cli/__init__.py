@@ -26,6 +26,7 @@ COMMANDS = {
     "demo": "demo",
     "fleet": "fleet",
     "status": "status",
+    "calibrate": "calibrate",
 }
 
 
