@@ -96,14 +96,29 @@ def known_reasons() -> tuple[str, ...]:
     here, when a schema is built, so that decoding stays light for plants and readers).
     """
     try:
-        from twin.loop import LOOP_REASONS
+        from twin.admission import LOOP_REASONS
     except ImportError:  # pragma: no cover - the loop is part of the package
         LOOP_REASONS = ()
     return REASONS + tuple(r for r in LOOP_REASONS if r not in REASONS)
 
 
+def _count_keys(name: str) -> tuple[str, ...]:
+    """The named properties of a count map: shed reasons, input topics, or rejection reasons."""
+    if name == "shed_by_reason":
+        from twin.overload import SHED_REASONS
+
+        return SHED_REASONS
+    if name == "lost_by_stream":
+        from twin.ports import INPUT_TYPES
+
+        return tuple(k.TOPIC for k in INPUT_TYPES)
+    return known_reasons()
+
+
 BLOCK_FIXED_FIELDS = ("t0_ns", "rate_hz", "channels")
 """The accelerometer block's fields besides its channel arrays."""
+BLOCK_OPTIONAL_FIELDS = ("seq",)
+"""The block's fields that may be omitted."""
 LEGACY_SAMPLES_FIELD = "samples"
 """The former block layout's rows field, still read by ``decode`` (never written)."""
 
@@ -260,8 +275,10 @@ def _make_fields(kind: type) -> tuple[_Field, ...]:
     out = []
     for f in fields(kind):
         inner = _optional_inner(hints[f.name])
-        optional = inner is not None
-        cat = _category(inner if optional else hints[f.name])
+        # "X | None" fields, and fields marked optional (added later, with a default), may
+        # be omitted on the wire
+        optional = inner is not None or bool(f.metadata.get("optional"))
+        cat = _category(inner if inner is not None else hints[f.name])
         if optional and cat == "matrix":
             raise TypeError(f"an array field cannot be optional on the wire ({f.name})")
         unit = _unit(f.name)
@@ -362,7 +379,7 @@ def _field_schema(f: _Field) -> dict[str, Any]:
         # additionalProperties keeps a reason added later valid.
         s = {
             "type": "object",
-            "properties": {r: _integer_count_schema() for r in known_reasons()},
+            "properties": {r: _integer_count_schema() for r in _count_keys(f.name)},
             "additionalProperties": _integer_count_schema(),
         }
     else:  # pragma: no cover - the matrix is written as channel arrays by schema_for
@@ -659,7 +676,8 @@ def _build(kind: type, plan: _Plan, obj: dict[str, Any]) -> Any:
     return kind(**{name: check(f, obj[name]) for name, check, f in plan.checks})
 
 
-_RESERVED_CHANNEL_NAMES = frozenset(BLOCK_FIXED_FIELDS) | {LEGACY_SAMPLES_FIELD}
+_RESERVED_CHANNEL_NAMES = (frozenset(BLOCK_FIXED_FIELDS) | frozenset(BLOCK_OPTIONAL_FIELDS)
+                           | {LEGACY_SAMPLES_FIELD})
 
 
 def _build_block(plan: _Plan, obj: dict[str, Any]) -> AccelBlock:
@@ -669,7 +687,7 @@ def _build_block(plan: _Plan, obj: dict[str, Any]) -> AccelBlock:
             raise _fail("missing_field", name, "required field missing")
     legacy = LEGACY_SAMPLES_FIELD in obj
     values = {name: check(f, obj[name]) for name, check, f in plan.checks
-              if name in BLOCK_FIXED_FIELDS}
+              if name in BLOCK_FIXED_FIELDS or (name in BLOCK_OPTIONAL_FIELDS and name in obj)}
     channels = values["channels"]
     clash = [c for c in channels if c in _RESERVED_CHANNEL_NAMES]
     if clash:
@@ -679,7 +697,8 @@ def _build_block(plan: _Plan, obj: dict[str, Any]) -> AccelBlock:
         if extra:
             raise _fail("unknown_field", extra[0], "field not in the schema (rows layout)")
     else:
-        extra = sorted(set(obj) - set(BLOCK_FIXED_FIELDS) - set(channels))
+        extra = sorted(set(obj) - set(BLOCK_FIXED_FIELDS) - set(BLOCK_OPTIONAL_FIELDS)
+                       - set(channels))
         if extra:
             raise _fail("unknown_field", extra[0], "not a field, nor a name in channels")
     if legacy:
@@ -720,10 +739,10 @@ def _encode_block(sample: AccelBlock, plan: _Plan) -> bytes:
     obj = {
         name: _to_wire(f, getattr(sample, name))
         for name, check, f in plan.checks
-        if check is not _check_matrix
+        if check is not _check_matrix and not (f.optional and getattr(sample, name) is None)
     }
     for name, check, f in plan.checks:
-        if check is not _check_matrix:
+        if check is not _check_matrix and name in obj:
             obj[name] = check(f, obj[name])
     channels = obj["channels"]
     a = np.asarray(sample.samples, dtype=np.float64)

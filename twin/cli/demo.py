@@ -16,12 +16,11 @@ import threading
 import time
 from pathlib import Path
 
-from twin.loop import summary_dict
-
 from . import CliError
 from .common import check_output_dir
 from .common import speedup as speedup_type
 from .live import LiveSession, StatusLine, StopFlag, fmt_um, run_live, setup_logging
+from .summary import summary_dict
 
 DEFAULT_RECORDING = "constant_1000rpm_10um.mcap"
 

@@ -14,9 +14,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from twin import __version__
-from twin.loop import STALE, WAITING, LoopConfig, LoopSummary, Sink, TwinLoop
+from twin.loop import LoopConfig, LoopSummary, Sink, TwinLoop
 from twin.params import SystemParams, load_parameters
-from twin.signals import Status
+from twin.signals import LoopState, Status
 
 from . import CliError
 from .common import OPTIONS, add_parameters_arg, positive_float
@@ -25,6 +25,10 @@ from .zenoh_links import LinkReporter, listening_endpoints
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``twin run`` listens and ``twin plant`` connects when told nothing (loopback)."""
 ESTIMATORS = ("ukf", "none")
+LIVE_SHED_LAG_S = 8.0
+"""Backlog (data s) above which the live twin sheds blocks."""
+LIVE_MAX_PENDING_BLOCKS = 1000
+"""Pending blocks the live twin holds at most (10 s of 10 ms blocks, about 5 MB)."""
 
 
 # --------------------------------------------------------------------------- shared arguments
@@ -298,8 +302,10 @@ def status_text(st: Status, loop: TwinLoop) -> str:
                 f"{fmt_um(est.bearing_clearance_std_m)} um  {est.health}")
     elif loop.last_state is not None:
         tail = f"  centre distance {loop.last_state.center_distance_m * 1e3:.4f} mm"
+    extra = "".join(f" / {sum(d.values())} {what}" for what, d in
+                    (("shed", st.shed_by_reason), ("lost", st.lost_by_stream)) if d)
     return (f"{st.state:<11} t {st.t_ns * 1e-9:7.2f} s  x{st.realtime_factor:5.1f} real time  "
-            f"lag {st.lag_s:5.2f} s  {st.accepted} ok / {st.rejected} rejected{tail}")
+            f"lag {st.lag_s:5.2f} s  {st.accepted} ok / {st.rejected} rejected{extra}{tail}")
 
 
 class StatusLine:
@@ -345,7 +351,7 @@ class PlantPresence:
         self.gone_since: float | None = None
 
     def poll(self, max_items: int) -> list[object]:
-        from twin.loop import SourceEvent
+        from twin.ports import SourceEvent
 
         items = self.source.poll(max_items)
         now = time.monotonic()
@@ -370,9 +376,9 @@ class PlantPresence:
         (stale_input) or never had enough to run and nothing came for ``quiet_s``."""
         if not (self.seen and loop.plant_left and self.gone_since is not None):
             return False
-        if loop.state == STALE:
+        if loop.state == LoopState.STALE:
             return True
-        return loop.state == WAITING and time.monotonic() - self.gone_since >= quiet_s
+        return loop.state == LoopState.WAITING and time.monotonic() - self.gone_since >= quiet_s
 
 
 @dataclass(frozen=True)
@@ -410,7 +416,12 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)
         presence = PlantPresence(source)
-        cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s)
+        # live: drain always and shed when far behind (twin.overload), so that the transport
+        # never stays blocked (Zenoh closes such a link); a burst of up to LIVE_SHED_LAG_S
+        # of backlog is absorbed without shedding
+        cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s,
+                         shed_load=True, shed_lag_s=LIVE_SHED_LAG_S,
+                         max_pending_blocks=LIVE_MAX_PENDING_BLOCKS)
         loop = TwinLoop(tracker, sinks, cfg)
         line = status_line or StatusLine(label, args.status_line)
         links = LinkReporter(label, session, config)

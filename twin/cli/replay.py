@@ -13,7 +13,7 @@ import os
 import sys
 import warnings
 
-from twin.loop import LoopConfig, PacedSource, TwinLoop, summary_dict
+from twin.loop import LoopConfig, PacedSource, TwinLoop
 from twin.params import load_parameters
 
 from . import CliError
@@ -29,6 +29,7 @@ from .live import (
     setup_logging,
     sinks_report,
 )
+from .summary import summary_dict
 
 
 def add_parser(sub) -> None:

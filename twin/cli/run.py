@@ -7,8 +7,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from twin.loop import summary_dict
-
 from . import CliError
 from .common import (
     OPTIONS,
@@ -27,6 +25,7 @@ from .live import (
     setup_logging,
     sinks_report,
 )
+from .summary import summary_dict
 
 STATE_RATE_HZ = (0.01, 10_000.0)
 """Bounds of --state-rate-hz (the fleet file's maximum too). Above the twin's own rate (one
@@ -84,14 +83,17 @@ def run(args: argparse.Namespace) -> int:
 
     stop = StopFlag()
     summary, loop = run_live(args, ready=ready, stop=stop)
-    d = summary_dict(summary)
+    d = summary_dict(summary, live=True)
     d["sinks"] = sinks_report(loop.sinks)  # written files, samples shed by reason
     if args.json:
         print_json(d)
     else:
         print(f"twin run: stopped after {summary.wall_s:.1f} s: {summary.duration_s:.2f} s of "
               f"data, {summary.accepted} messages accepted, {summary.rejected} rejected "
-              f"{json.dumps(summary.rejected_by_reason)}", flush=True)
+              f"{json.dumps(summary.rejected_by_reason)}, {summary.shed} blocks shed "
+              f"{json.dumps(summary.shed_by_reason)}, {summary.lost} lost "
+              f"{json.dumps(summary.lost_by_stream)}; latency p50 "
+              f"{summary.latency_ms_p50:.0f} ms, p99 {summary.latency_ms_p99:.0f} ms", flush=True)
         for label, path in (("MCAP", args.mcap), ("Rerun", args.rrd)):
             if path:
                 print(f"twin run: wrote {label} {path}")
