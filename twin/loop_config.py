@@ -14,8 +14,10 @@ class LoopConfig:
     """Wall time without any input after which the twin reports ``stale_input``."""
     status_interval_s: float = 0.2
     """Wall time between status messages."""
-    sink_interval_s: float = 0.05
-    """Wall time between batches handed to the sinks."""
+    sink_interval_s: float = 0.01
+    """Wall time between batches handed to the sinks. The file sinks only enqueue (their
+    writer threads encode and write), so a short interval costs little and bounds the time
+    an estimate waits before it is published: the latency floor is half of it on average."""
     max_pending_blocks: int = 200
     """Blocks buffered before the loop stops polling (or, with ``shed_load``, sheds)."""
     max_pending_bytes: int = 64 * 1024 * 1024
