@@ -26,7 +26,8 @@ import numpy as np
 from twin.drives import Drive
 from twin.estimator import VirtualSensor
 from twin.model import build_model
-from twin.params import EstimatorTuning, song2025
+from twin.estimator_tuning import EstimatorTuning
+from twin.params import song2025
 from twin.plant import Plant
 from twin.signals import AccelBlock, TruthState
 from twin.simulation import segment_table
@@ -74,7 +75,7 @@ def plant_params(sc: Scenario):
 def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
         trace: bool = False) -> dict:
     """Stream the plant into the estimator; score it."""
-    twin_params = dataclasses.replace(song2025(), estimator=tuning)
+    twin_params = song2025()
     model = build_model(twin_params) if model is None else model
     plant = Plant(plant_params(sc), sc.drive, seed=seed, settle_s=SETTLE_S)
     dt = 1e-4
@@ -83,7 +84,8 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
     # truth's grid
     _, phi = segment_table(sc.drive, -SETTLE_S, int(round(SETTLE_S / dt)), dt, 0.0)
     t_in0, t_l0 = sc.drive.torques_Nm(np.array([0.0]), np.array([phi]))
-    est = VirtualSensor.from_params(twin_params, float(t_in0[0]), float(t_l0[0]), model=model)
+    est = VirtualSensor.from_params(twin_params, float(t_in0[0]), float(t_l0[0]), model=model,
+                                    tuning=tuning)
     truth: dict[int, TruthState] = {}
     rows = []
     k_next = 1
@@ -146,6 +148,7 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
         "centre_distance_2sigma_coverage": float(np.mean(np.abs(l_err) <= 2 * l_std)),
         "health_after_2s": {h: health[i2:].count(h) for h in sorted(set(health[i2:]))},
         "nis_final": float(rows[-1][6]),
+        "noise_std": float(est.last_estimate.accel_noise_std_m_per_s2 or 0.0),
         "updates": est.counters.updates,
         "rejected": est.counters.rejected_updates,
         "recoveries": est.counters.recoveries,
@@ -195,10 +198,11 @@ def run_loop(rpm: float, clearance_m: float, duration_s: float, tuning: Estimato
     p = song2025().replace(**{"bearing.clearance_m": clearance_m})
     plant = Plant(p, drive, seed=3, settle_s=settle)
     items = list(plant.samples(duration_s))
-    twin_params = dataclasses.replace(song2025(), estimator=tuning)
+    twin_params = song2025()
     model = build_model(twin_params) if model is None else model
     t_in, t_load = drive.torques_Nm(np.array([0.0]), np.array([0.0]))
-    est = VirtualSensor.from_params(twin_params, float(t_in[0]), float(t_load[0]), model=model)
+    est = VirtualSensor.from_params(twin_params, float(t_in[0]), float(t_load[0]), model=model,
+                                    tuning=tuning)
     sink = JsonSink()
     loop = TwinLoop(est, [sink])
     t0 = time.perf_counter()
@@ -230,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     tuning = dataclasses.replace(EstimatorTuning(), **changes)
     print("tuning:", {f.name: getattr(tuning, f.name) for f in dataclasses.fields(tuning)
                       if f.name in changes} or "defaults")
-    model = build_model(dataclasses.replace(song2025(), estimator=tuning))
+    model = build_model(song2025())
     results = []
     for sc in scenarios(args.quick):
         if args.only and args.only not in sc.name:
@@ -247,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['centre_distance_rms_err_um']:.3f} um std "
               f"{r['centre_distance_mean_std_um']:.3f} cov2s "
               f"{r['centre_distance_2sigma_coverage']:.2f} | nis {r['nis_final']:.1f} "
+              f"R {r['noise_std']:.3f} "
               f"{r['health_after_2s']} rej {r['rejected']}/{r['updates']} | "
               f"RT x{r['realtime_factor']:.2f} (predict {r['predict_share']:.0%})",
               flush=True)

@@ -1,152 +1,72 @@
 """The virtual sensor: filterpy's Unscented Kalman Filter on the gear-bearing model.
 
-State (11): the model's coordinates x_p, y_p, x_g, y_g, s and their rates, scaled to units of
-``position_scale_m`` and ``velocity_scale_m_per_s`` (in SI, micrometres beside m/s make P
-ill-conditioned), plus theta = ln(c / c_prior) of the driving bearing's clearance c: the
-exponential keeps every sigma point's clearance positive, and a random walk on theta is a
-relative drift, as wear is. The rigid rotation is prescribed by the speed stream.
-
-Measurements: the four gear-centre accelerometer channels (m/s^2).
-
-Start: the static equilibrium at the prior clearance, run open loop for ``presettle_s`` under the
-first block's inputs so that the mesh-excited vibration is already in the state.
-
-Sigma points: filterpy's simplex set (n + 1 = 12 points; the stepper's cost is per point) in
-steady state, its Merwe set (23) while starting and recovering, when the uncertainty is large
-(see ``EstimatorTuning.startup_sigma_points``).
+State: the model's coordinates x_p, y_p, x_g, y_g, s and their rates, scaled to units of
+``position_scale_m`` and ``velocity_scale_m_per_s``; theta = ln(c / c_prior) of the driving
+bearing's clearance c; then ln(value / nominal) of each uncertain parameter that is not
+``fixed`` (``EstimatorTuning``: the bearing's Hertz constant K_b, the driven support's
+stiffness, the mesh damping). Logarithms keep every sigma point's value positive and make a
+random walk relative. ``consider`` parameters are never updated (Schmidt): their prior
+uncertainty widens the clearance's instead of biasing it. The rigid rotation is prescribed by
+the speed stream.
 
 Cycle: every ``update_every_samples`` samples, one predict crosses them all (every sigma point
-in one compiled call, ``estimator_kernels.propagate_points``, with coarse steps corrected by a
-fine reference trajectory) and one update uses the last sample. The derived virtual sensors
-(centre distance Eq. 1, pressure angle Eq. 3, contact ratio Eq. 11, half backlash Eq. 27, mesh
-force) are the unscented transform of the model's outputs through the posterior at every
-update.
+in one compiled call, ``estimator_kernels.propagate_points``, each point with its own
+parameters; process noise is added before the propagation so that the predicted samples carry
+it). The update uses *every* accelerometer sample of the cycle: the stacked, whitened
+measurement (4 k values) is projected on the span of the sigma points' predicted samples (an
+orthonormal basis Q from one QR, cost linear in k). For the unscented transform's statistical
+linearisation this is exactly the stacked update (the rest of the measurement space carries
+noise only), done by filterpy's update on N values. The residual outside the span is what no
+state explains: its mean square estimates the sensor noise per channel (R adapts), and it
+enters the log-likelihood of the innovations (``log_likelihood``).
 
-Safety: samples that are not finite, absurd, or stuck are not used (per channel); an update
-whose normalised innovation squared (NIS) exceeds a gate is undone; a windowed NIS monitors
-consistency; repeated rejections or a windowed NIS far off re-inflate the covariance
-(``recovering``) instead of stopping. Covariances are symmetrised after every step and the
-sigma points' square root falls back to eigenvalue clipping when Cholesky fails.
+Derived virtual sensors (centre distance Eq. 1, pressure angle Eq. 3, contact ratio Eq. 11,
+half backlash Eq. 27, mesh force, and the estimated parameters) are the unscented transform
+of the model's outputs through the posterior at every update.
+
+Safety: samples that are not finite, absurd, or stuck are not used (per sample and channel);
+an update whose NIS ratio exceeds a gate is undone; a windowed NIS ratio monitors consistency
+(``twin.estimator_health``); repeated rejections or a windowed ratio far off re-inflate the
+covariance of the coordinates, the clearance and the parameters (``recovering``).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import MerweScaledSigmaPoints, SimplexSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import MerweScaledSigmaPoints
 
-from .estimator_kernels import propagate_points
-from .integrate import accelerations_batch
+from .estimator_health import Health, NisMonitor
+from .estimator_kernels import outputs_of_points, propagate_points
+from .estimator_tuning import EstimatorTuning
+from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .model import (
-    A_ALPHA,
-    A_B,
-    A_EPS,
-    A_F,
-    A_L,
-    N_AUX,
-    N_STATE,
-    NSEG,
-    SEG_H,
-    SEG_PHI0,
-    SEG_TIN0,
-    SEG_TIN1,
-    SEG_TL0,
-    SEG_TL1,
-    SEG_W0,
-    SEG_W1,
-    Model,
-    build_model,
+    A_ALPHA, A_B, A_EPS, A_F, A_L, CM, KB, KXG, KYG, N_AUX, N_STATE, NSEG, SEG_H, SEG_PHI0,
+    SEG_TIN0, SEG_TIN1, SEG_TL0, SEG_TL1, SEG_W0, SEG_W1, Model, build_model,
 )
-from .params import EstimatorTuning, SystemParams
+from .params import SystemParams
 from .signals import Estimate
 from .simulation import static_equilibrium
 from .tracking import TrackerOutput, twin_state_from
 
-DIM_X = N_STATE + 1
+__all__ = ["VirtualSensor", "EstimatorTuning", "Health", "BatchedUKF",
+           "CachedSimplexSigmaPoints", "robust_sqrt", "I_THETA"]
+
 DIM_Z = 4
 I_THETA = N_STATE
-THETA_MIN, THETA_MAX = -10.0, 4.0
-"""Bounds of ln(c / c_prior) seen by the model: a sigma point far out in the tail must not
+LN_MIN, LN_MAX = -10.0, 4.0
+"""Bounds of the logarithms seen by the model: a sigma point far out in the tail must not
 hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
-DEAD_CHANNEL_VARIANCE = 1e12
-"""R of a channel without a usable sample: its gain vanishes, its innovation is set to 0."""
-
-
-def robust_sqrt(a: np.ndarray) -> np.ndarray:
-    """Upper square root U (U^T U = a), as filterpy's sigma points need: Cholesky, or, when
-    ``a`` is not numerically positive definite, eigenvalues clipped to a small positive floor."""
-    if np.isfinite(a).all():
-        try:
-            # numpy's factorisation: the same LAPACK routine without scipy's wrapper cost
-            # (~70 us of an 11 x 11 call, twice a cycle); U = L^T
-            return np.linalg.cholesky(a).T
-        except np.linalg.LinAlgError:
-            pass
-    sym = 0.5 * (a + a.T)
-    sym = np.where(np.isfinite(sym), sym, 0.0)
-    w, v = np.linalg.eigh(sym)
-    floor = max(float(w.max()), 1.0) * 1e-12
-    w = np.clip(w, floor, None)
-    return np.sqrt(w)[:, None] * v.T
-
-
-class CachedSimplexSigmaPoints(SimplexSigmaPoints):
-    """filterpy's simplex points (n + 1) with the unit simplex built once, not on every call.
-
-    filterpy forms the points as x + (U^T I)^T with U the upper square root of P and I the
-    scaled unit simplex; I is the points of a zero mean and the identity covariance, so the
-    points are x + I^T U: the same numbers without rebuilding I (0.8 ms a call for n = 11).
-    """
-
-    def __init__(self, n, alpha=1, sqrt_method=None, subtract=None):
-        super().__init__(n, alpha=alpha, sqrt_method=sqrt_method, subtract=subtract)
-        sqrt = self.sqrt
-        self.sqrt = np.array  # sqrt(I) = I: the unit points
-        self._unit = super().sigma_points(np.zeros(n), np.eye(n))
-        self.sqrt = sqrt
-
-    def sigma_points(self, x, P):
-        if self.n != np.size(x):
-            raise ValueError(f"expected size(x) {self.n}, but size is {np.size(x)}")
-        u = self.sqrt(np.atleast_2d(P))
-        return self.subtract(np.ravel(x)[None, :], -(self._unit @ u))
-
-
-class BatchedUKF(UnscentedKalmanFilter):
-    """filterpy's UKF whose fx and hx take all sigma points (rows) at once.
-
-    ``fx(sigmas, dt, **fx_args) -> sigmas_f`` and ``hx(sigmas, **hx_args) -> sigmas_h``; the
-    filter's math (unscented transforms, gain, covariance update) is filterpy's own.
-    """
-
-    next_sigmas: np.ndarray | None = None
-    """Sigma points already drawn from the current (x, P), if the caller has them; used once."""
-
-    def compute_process_sigmas(self, dt, fx=None, **fx_args):
-        fx = self.fx if fx is None else fx
-        sigmas, self.next_sigmas = self.next_sigmas, None
-        if sigmas is None:
-            sigmas = self.points_fn.sigma_points(self.x, self.P)
-        self.sigmas_f = np.asarray(fx(sigmas, dt, **fx_args), dtype=np.float64)
-
-    def update(self, z, R=None, UT=None, hx=None, **hx_args):
-        if z is None:
-            return super().update(None, R=R, UT=UT)
-        hx = self.hx if hx is None else hx
-        # filterpy calls hx once per row of sigmas_f, in order: hand it the batch's rows
-        rows = iter(np.asarray(hx(self.sigmas_f, **hx_args), dtype=np.float64))
-        return super().update(z, R=R, UT=UT, hx=lambda _s: next(rows))
-
-    def cross_variance(self, x, z, sigmas_f, sigmas_h):
-        if self.residual_x is not np.subtract or self.residual_z is not np.subtract:
-            return super().cross_variance(x, z, sigmas_f, sigmas_h)
-        # the same sum of Wc_i dx_i dz_i^T, as one product
-        return ((sigmas_f - x) * self.Wc[:, None]).T @ (sigmas_h - z)
+PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
+                     "mesh_damping": (CM,)}
+"""Packed constants scaled by each uncertain parameter's factor exp(theta)."""
+NOISE_RATIO_CAP = 9.0
+"""Largest per-cycle noise-variance ratio the R estimate takes in: a burst of outliers must
+not blind the filter for seconds."""
 
 
 @dataclass
@@ -156,6 +76,7 @@ class FilterCounters:
     updates: int = 0
     rejected_updates: int = 0
     dead_channel_samples: int = 0
+    samples_used: int = 0
     recoveries: int = 0
     numerical_failures: int = 0
     predict_wall_s: float = 0.0
@@ -163,27 +84,43 @@ class FilterCounters:
 
 
 class VirtualSensor:
-    """UKF tracker (``twin.tracking.Tracker``): model state and bearing clearance from the
-    accelerometers, with the derived meshing quantities and their uncertainties."""
+    """UKF tracker (``twin.tracking.Tracker``): model state, bearing clearance and uncertain
+    parameters from the accelerometers, with the derived meshing quantities and their
+    uncertainties.
+
+    Public results besides ``process``'s output: ``last_estimate`` and ``cycle_estimates``;
+    ``parameter_estimates()`` (value and std of each uncertain parameter, SI);
+    ``noise_std_m_per_s2`` (the estimated sensor noise per channel); ``log_likelihood`` (the
+    sum over accepted updates of the Gaussian log-likelihood of each cycle's stacked
+    innovations, for maximum-likelihood calibration); ``counters``.
+    """
 
     def __init__(self, model: Model, y0: np.ndarray, tuning: EstimatorTuning | None = None,
                  *, sample_period_s: float = 1e-4) -> None:
         self.model = model
-        self.tuning = model.params.estimator if tuning is None else tuning
-        tu = self.tuning
+        self.tuning = tu = EstimatorTuning() if tuning is None else tuning
         self.sample_period_s = float(sample_period_s)
         self.scale = np.concatenate((np.full(5, tu.position_scale_m),
                                      np.full(5, tu.velocity_scale_m_per_s)))
-        self._points = {
-            "simplex": CachedSimplexSigmaPoints(DIM_X, sqrt_method=robust_sqrt),
-            "merwe": MerweScaledSigmaPoints(DIM_X, tu.merwe_alpha, tu.merwe_beta,
+        roles = tu.parameter_roles()
+        self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
+        """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
+        self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
+        self._consider = [self.parameter_index[n] for n in self.parameter_names
+                          if roles[n] == "consider"]
+        self.dim_x = dim_x = I_THETA + 1 + len(self.parameter_names)
+        dt = tu.update_every_samples * self.sample_period_s
+        self._filters = {
+            "simplex": CachedSimplexSigmaPoints(dim_x, sqrt_method=robust_sqrt),
+            "merwe": MerweScaledSigmaPoints(dim_x, tu.merwe_alpha, tu.merwe_beta,
                                             tu.merwe_kappa, sqrt_method=robust_sqrt),
         }
-        self.ukf = BatchedUKF(DIM_X, DIM_Z, tu.update_every_samples * self.sample_period_s,
-                              hx=self._hx, fx=self._fx, points=self._points[tu.sigma_points])
-        self._r_diag = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
+        self._filters = {k: BatchedUKF(dim_x, DIM_Z, dt, hx=None, fx=self._fx,
+                                       points=PropagatedPoints(p))
+                         for k, p in self._filters.items()}
+        self.ukf = self._filters[tu.sigma_points]
         self._y0 = np.array(y0, dtype=np.float64)
-        self._q_cache: dict[float, np.ndarray] = {}
+        self._pred_acc = np.empty((0, 0, 4))
         self.counters = FilterCounters()
         self.reset()
 
@@ -191,36 +128,46 @@ class VirtualSensor:
 
     @classmethod
     def from_params(cls, params: SystemParams, input_torque_Nm: float, load_torque_Nm: float,
-                    *, model: Model | None = None, sample_period_s: float = 1e-4
-                    ) -> VirtualSensor:
-        """Start at the static equilibrium under the first torques, with the prior clearance."""
+                    *, model: Model | None = None, tuning: EstimatorTuning | None = None,
+                    sample_period_s: float = 1e-4) -> VirtualSensor:
+        """Start at the static equilibrium under the first torques, with the prior clearance
+        and the nominal parameters of ``params``; ``tuning`` defaults to EstimatorTuning()."""
+        tuning = EstimatorTuning() if tuning is None else tuning
         model = build_model(params) if model is None else model
         y0 = static_equilibrium(model, input_torque_Nm, load_torque_Nm,
-                                params.estimator.clearance_prior_m)
-        return cls(model, y0, params.estimator, sample_period_s=sample_period_s)
+                                tuning.clearance_prior_m)
+        return cls(model, y0, tuning, sample_period_s=sample_period_s)
+
+    def prior_std(self) -> np.ndarray:
+        """Prior std of every state (scaled coordinates, then the logarithms)."""
+        tu = self.tuning
+        d = np.empty(self.dim_x)
+        d[:5] = tu.initial_position_std_m / tu.position_scale_m
+        d[5:10] = tu.initial_velocity_std_m_per_s / tu.velocity_scale_m_per_s
+        d[I_THETA] = tu.clearance_prior_std_m / tu.clearance_prior_m
+        for name, i in self.parameter_index.items():
+            d[i] = getattr(tu, f"{name}_ln_std")
+        return d
 
     def initial_covariance(self) -> np.ndarray:
-        tu = self.tuning
-        d = np.empty(DIM_X)
-        d[:5] = (tu.initial_position_std_m / tu.position_scale_m) ** 2
-        d[5:10] = (tu.initial_velocity_std_m_per_s / tu.velocity_scale_m_per_s) ** 2
-        d[I_THETA] = (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2
-        return np.diag(d)
+        return np.diag(self.prior_std() ** 2)
 
     def reset(self, y0: np.ndarray | None = None) -> None:
         y = self._y0 if y0 is None else np.asarray(y0, dtype=np.float64)
-        x = np.zeros(DIM_X)
+        x = np.zeros(self.dim_x)
         x[:N_STATE] = y / self.scale
         self.ukf.x = x
         self.ukf.P = self.initial_covariance()
-        self.ukf.next_sigmas = None
         self.ukf.x_prior, self.ukf.P_prior = x.copy(), self.ukf.P.copy()
         self._y_ref = y.copy()
-        self._nis: deque[float] = deque(maxlen=self.tuning.nis_window_updates)
+        tu = self.tuning
+        self.monitor = NisMonitor(tu.nis_window_updates)
+        self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
+        self.log_likelihood = 0.0
         self._rejected_in_a_row = 0
         self._recovering_left = 0
         self._count = 0
-        self._cold = y0 is None and self.tuning.presettle_s > 0.0
+        self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
         """The estimates of every cycle of the last ``process`` call (one per state)."""
@@ -228,200 +175,274 @@ class VirtualSensor:
     # -- the model through the filter's coordinates ------------------------------------------
 
     def clearances_of(self, theta: np.ndarray) -> np.ndarray:
-        return self.tuning.clearance_prior_m * np.exp(
-            np.minimum(np.maximum(theta, THETA_MIN), THETA_MAX))
+        return self.tuning.clearance_prior_m * np.exp(np.clip(theta, LN_MIN, LN_MAX))
+
+    def constants_of(self, sigmas: np.ndarray) -> np.ndarray:
+        """The model's packed constants of every point (rows), with its parameter factors."""
+        ps = np.repeat(self.model.P[None, :], sigmas.shape[0], axis=0)
+        for name, i in self.parameter_index.items():
+            f = np.exp(np.clip(sigmas[:, i], LN_MIN, LN_MAX))
+            for col in PARAMETER_COLUMNS[name]:
+                ps[:, col] *= f
+        return ps
 
     def _fx(self, sigmas: np.ndarray, dt: float, segs: np.ndarray) -> np.ndarray:
-        """All sigma points across ``segs`` in one compiled call."""
+        """All sigma points across ``segs`` in one compiled call; keeps every point's
+        accelerations at every sample for the update (``_pred_acc``)."""
         m, tu = self.model, self.tuning
         ys = np.ascontiguousarray(sigmas[:, :N_STATE] * self.scale)
+        ps = self.constants_of(sigmas)
         cl = self.clearances_of(sigmas[:, I_THETA])
-        ref_step = tu.reference_max_step_s
-        if ref_step > 0.0:
-            # the reference starts from the prior mean: close to every point
-            self._y_ref = np.ascontiguousarray(self.ukf.x[:N_STATE] * self.scale)
-            c_ref = float(self.clearances_of(self.ukf.x[I_THETA:])[0])
-        else:
-            c_ref = 0.0
-        propagate_points(ys, cl, segs, m.P, m.comp_p, m.comp_g, tu.sigma_max_step_s,
-                         self._y_ref, c_ref, ref_step)
+        mean = self.ukf.x[None, :]
+        # the reference starts from the prior mean: close to every point
+        self._y_ref = np.ascontiguousarray(mean[0, :N_STATE] * self.scale)
+        p_ref = self.constants_of(mean)[0]
+        c_ref = float(self.clearances_of(mean[:, I_THETA])[0])
+        self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
+        propagate_points(ys, ps, cl, segs, m.comp_p, m.comp_g, tu.sigma_max_step_s,
+                         self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
         return out
 
-    def _model_outputs(self, sigmas: np.ndarray, seg: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
+    def _outputs(self, sigmas: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Accelerations (N, 4) and derived outputs (N, N_AUX) at the end of ``seg``."""
-        m = self.model
         n = sigmas.shape[0]
         ys = np.ascontiguousarray(sigmas[:, :N_STATE] * self.scale)
-        acc = np.empty((n, 4))
-        aux = np.empty((n, N_AUX))
-        accelerations_batch(ys, self.clearances_of(sigmas[:, I_THETA]), seg, seg[SEG_H],
-                            m.P, m.comp_p, m.comp_g, acc, aux)
+        acc, aux = np.empty((n, 4)), np.empty((n, N_AUX))
+        outputs_of_points(ys, self.constants_of(sigmas), self.clearances_of(sigmas[:, I_THETA]),
+                          seg, self.model.comp_p, self.model.comp_g, acc, aux)
         return acc, aux
-
-    def _hx(self, sigmas: np.ndarray, seg: np.ndarray) -> np.ndarray:
-        return self._model_outputs(sigmas, seg)[0]
 
     # -- one cycle -----------------------------------------------------------------------------
 
-    def _process_noise(self, dt: float) -> np.ndarray:
-        q = self._q_cache.get(dt)
-        if q is None:
-            q = self._q_cache[dt] = self._make_process_noise(dt)
-        return q
-
-    def _make_process_noise(self, dt: float) -> np.ndarray:
+    def process_noise(self, dt: float, speed_rad_s: float) -> np.ndarray:
+        """Q over one cycle: white unmodelled force on each coordinate (growing with speed
+        above ``process_reference_rpm``) and the random walks of the logarithms."""
         tu = self.tuning
-        q = np.zeros((DIM_X, DIM_X))
-        block = Q_discrete_white_noise(2, dt=dt, var=tu.process_accel_std_m_per_s2 ** 2)
+        rpm = abs(speed_rad_s) * 30.0 / math.pi
+        f = max(1.0, rpm / tu.process_reference_rpm) ** tu.process_speed_exponent
+        q = np.zeros((self.dim_x, self.dim_x))
+        block = Q_discrete_white_noise(2, dt=dt, var=(tu.process_accel_std_m_per_s2 * f) ** 2)
         sp, sv = tu.position_scale_m, tu.velocity_scale_m_per_s
-        unit = np.array([[sp * sp, sp * sv], [sp * sv, sv * sv]])
-        block = block / unit
+        block = block / np.array([[sp * sp, sp * sv], [sp * sv, sv * sv]])
         for i in range(5):
             q[i, i], q[i, i + 5] = block[0, 0], block[0, 1]
             q[i + 5, i], q[i + 5, i + 5] = block[1, 0], block[1, 1]
         q[I_THETA, I_THETA] = tu.clearance_walk_per_sqrt_s ** 2 * dt
+        for name, i in self.parameter_index.items():
+            if i not in self._consider:
+                q[i, i] = getattr(tu, f"{name}_walk_per_sqrt_s") ** 2 * dt
         return q
 
     def _usable(self, block: np.ndarray) -> np.ndarray:
-        """Per channel: is the cycle's last sample usable (finite, plausible, not stuck)?"""
-        last = block[-1]
-        ok = np.isfinite(last) & (np.abs(last) < self.tuning.accel_limit_m_per_s2)
+        """Per sample and channel: finite, plausible, and the channel not stuck."""
+        ok = np.isfinite(block) & (np.abs(block) < self.tuning.accel_limit_m_per_s2)
         if block.shape[0] >= 2:
             # a live, noisy sensor never repeats itself bit for bit across a cycle
-            stuck = np.all(block == last, axis=0)
-            ok &= ~stuck
+            ok &= ~np.all(block == block[-1], axis=0)[None, :]
         return ok
 
     def _use_points(self, kind: str) -> None:
-        """Switch the filter's sigma-point set (filterpy keeps its weights and buffers)."""
-        pts = self._points[kind]
-        ukf = self.ukf
-        if ukf.points_fn is pts:
+        """Switch to the filter of another sigma-point set, carrying the state over."""
+        new, old = self._filters[kind], self.ukf
+        if new is old:
             return
-        ukf.points_fn = pts
-        ukf.Wm, ukf.Wc = pts.Wm, pts.Wc
-        ukf._num_sigmas = pts.num_sigmas()
-        ukf.sigmas_f = np.zeros((ukf._num_sigmas, DIM_X))
-        ukf.sigmas_h = np.zeros((ukf._num_sigmas, DIM_Z))
-        ukf.next_sigmas = None
+        new.x, new.P = old.x.copy(), old.P.copy()
+        new.x_prior, new.P_prior = old.x_prior.copy(), old.P_prior.copy()
+        self.ukf = new
 
     @property
     def points_kind(self) -> str:
-        return "simplex" if self.ukf.points_fn is self._points["simplex"] else "merwe"
+        return next(k for k, f in self._filters.items() if f is self.ukf)
 
     def _symmetrise(self) -> None:
         p = self.ukf.P
         self.ukf.P = 0.5 * (p + p.T)
 
     def _recover(self) -> None:
-        """Distrust the state: re-inflate the coordinates' covariance (the clearance's part is
-        left as it is: the rejected updates did not shrink it)."""
-        tu = self.tuning
-        f = np.ones(DIM_X)
-        f[:N_STATE] = math.sqrt(tu.recovery_inflation)
-        self.ukf.P = self.ukf.P * np.outer(f, f)
+        """Distrust the estimate: re-inflate the covariance of everything, the logarithms'
+        variances capped at their priors (the data may have been misread for a while)."""
+        tu, ukf = self.tuning, self.ukf
+        var = np.diag(ukf.P).copy()
+        new = var * tu.recovery_inflation
+        prior = self.prior_std()[I_THETA:] ** 2
+        new[I_THETA:] = np.minimum(new[I_THETA:], np.maximum(prior, var[I_THETA:]))
+        f = np.sqrt(new / np.maximum(var, 1e-300))
+        ukf.P = ukf.P * np.outer(f, f)
         self._recovering_left = tu.recovery_updates
         self._rejected_in_a_row = 0
-        self._nis.clear()
+        self.monitor.clear()
         self.counters.recoveries += 1
 
-    def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
-        """Predict across ``segs``, update with the last sample; returns the posterior aux."""
-        ukf, tu, cnt = self.ukf, self.tuning, self.counters
+    def _predict(self, segs: np.ndarray) -> bool:
+        """The prior across ``segs``; False after a numerical failure (then re-inflated)."""
+        ukf, tu = self.ukf, self.tuning
         dt = float(segs[:, SEG_H].sum())
-        seg_last = segs[-1]
-        starting = self._count * self.sample_period_s < tu.startup_s
-        self._use_points(tu.startup_sigma_points if starting else tu.sigma_points)
         x_keep, p_keep = ukf.x.copy(), ukf.P.copy()
-        t0 = time.perf_counter()
         try:
-            ukf.Q = self._process_noise(dt)
+            ukf.Q = np.zeros((self.dim_x, self.dim_x))
+            ukf.process_noise_before = self.process_noise(dt, float(segs[0, SEG_W0]))
             ukf.predict(dt=dt, segs=segs)
             self._symmetrise()
             if not np.all(np.isfinite(ukf.x)) or not np.all(np.isfinite(ukf.P)):
                 raise FloatingPointError("non-finite prior")
+            return True
         except (np.linalg.LinAlgError, FloatingPointError, ValueError):
             # start again from the last good posterior, propagated alone, with a wide P
-            cnt.numerical_failures += 1
+            self.counters.numerical_failures += 1
+            ukf.points_fn.hold(None)
             ys = np.ascontiguousarray(x_keep[None, :N_STATE] * self.scale)
-            c = self.clearances_of(x_keep[I_THETA:])
+            acc = np.empty((1, segs.shape[0], 4))
             step = tu.reference_max_step_s or tu.sigma_max_step_s
-            propagate_points(ys, c, segs, self.model.P, self.model.comp_p, self.model.comp_g,
-                             step, ys[0].copy(), float(c[0]), 0.0)
+            propagate_points(ys, self.constants_of(x_keep[None, :]),
+                             self.clearances_of(x_keep[None, I_THETA]), segs,
+                             self.model.comp_p, self.model.comp_g, step, ys[0].copy(),
+                             self.model.P, 0.0, 0.0, acc)
             x_keep[:N_STATE] = ys[0] / self.scale
-            ukf.x = x_keep
-            ukf.P = p_keep
+            ukf.x, ukf.P = x_keep, p_keep
             self._recover()
             ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
-            ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
+            return False
+
+    def _update(self, block: np.ndarray) -> None:
+        """Every usable sample of the cycle, projected on the points' span (see module)."""
+        ukf, tu, cnt = self.ukf, self.tuning, self.counters
+        ok = self._usable(block)
+        cnt.dead_channel_samples += int(np.sum(~ok[-1]))
+        mask = ok.ravel()
+        m = int(mask.sum())
+        if m == 0:
+            return
+        sig = np.sqrt(self.noise_var)
+        n_pts = self._pred_acc.shape[0]
+        hw = (self._pred_acc / sig).reshape(n_pts, -1)[:, mask]
+        zw = (np.where(ok, block, 0.0) / sig).ravel()[mask]
+        zbar = ukf.Wm @ hw
+        if m > n_pts:
+            basis, _ = np.linalg.qr((hw - zbar).T)
+        else:
+            basis = np.eye(m)
+        dof = basis.shape[1]
+        hz = hw @ basis
+        e = zw - zbar
+        e_par = e @ basis
+        e_perp = e - basis @ e_par
+        ukf.update(e_par + zbar @ basis, R=np.eye(dof), hx=lambda _s: hz)
+        nis = float(ukf.y @ ukf.SI @ ukf.y)
+        ratio = nis / dof
+        cnt.updates += 1
+        cnt.samples_used += m
+        self._adapt_noise(e_perp, ok, mask, dof / m)
+        finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
+        if not finite or ratio > tu.nis_gate_ratio:
+            # an outlier (or a filter gone astray): undo the update, keep the prior
+            ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
+            cnt.rejected_updates += 1
+            self._rejected_in_a_row += 1
+            self.monitor.add(min(ratio, 10.0 * tu.nis_gate_ratio) if finite
+                             else 10.0 * tu.nis_gate_ratio)
+            if self._rejected_in_a_row >= tu.max_rejections:
+                self._recover()
+        else:
+            self._consider_step()
+            self._rejected_in_a_row = 0
+            self.monitor.add(ratio)
+            self._symmetrise()
+            _, logdet = np.linalg.slogdet(ukf.S)
+            entries = np.log(np.broadcast_to(self.noise_var, ok.shape)[ok]).sum()
+            self.log_likelihood -= 0.5 * (nis + float(e_perp @ e_perp) + logdet + entries
+                                          + m * math.log(2.0 * math.pi))
+        if self._recovering_left > 0:
+            self._recovering_left -= 1
+        elif self.monitor.full and self.monitor.mean() > tu.nis_recover_ratio:
+            # persistently far off although updates pass the gate: divergence
+            self._recover()
+
+    def _adapt_noise(self, e_perp: np.ndarray, ok: np.ndarray, mask: np.ndarray,
+                     span_share: float) -> None:
+        """R from the residual no state explains (whitened: 1 when R is right)."""
+        rate = self.tuning.noise_adapt_rate
+        if rate <= 0.0 or span_share >= 0.5:
+            return
+        ch = np.broadcast_to(np.arange(DIM_Z), ok.shape).ravel()[mask]
+        sq = np.bincount(ch, weights=e_perp * e_perp, minlength=DIM_Z)
+        n = np.bincount(ch, minlength=DIM_Z) * (1.0 - span_share)
+        has = n >= 4
+        ratio = np.minimum(sq[has] / n[has], NOISE_RATIO_CAP)
+        self.noise_var[has] *= (1.0 - rate) + rate * ratio
+        np.maximum(self.noise_var, self.tuning.noise_floor_m_per_s2 ** 2, out=self.noise_var)
+
+    def _consider_step(self) -> None:
+        """Schmidt's consider update: the gain's rows of the consider parameters are zero
+        (their mean and variance stay the prior's), the rest keeps filterpy's optimal gain."""
+        if not self._consider:
+            return
+        ukf = self.ukf
+        k, s = ukf.K, ukf.S
+        ks = k.copy()
+        ks[self._consider] = 0.0
+        ukf.x = ukf.x_prior + ks @ ukf.y
+        ksk = ks @ s @ k.T
+        ukf.P = ukf.P_prior - ksk - ksk.T + ks @ s @ ks.T
+
+    def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
+        """Predict across ``segs``, update with all its samples; returns the posterior aux."""
+        tu, cnt = self.tuning, self.counters
+        starting = self._count * self.sample_period_s < tu.startup_s
+        self._use_points(tu.startup_sigma_points if starting else tu.sigma_points)
+        t0 = time.perf_counter()
+        predicted = self._predict(segs)
         t1 = time.perf_counter()
         cnt.predict_wall_s += t1 - t0
-
-        ok = self._usable(acc_block)
-        cnt.dead_channel_samples += int(DIM_Z - ok.sum())
-        if ok.any():
-            z = np.where(ok, acc_block[-1], 0.0)
-            r = np.where(ok, self._r_diag, DEAD_CHANNEL_VARIANCE)
-            if not ok.all():
-                # a dead channel reads what the prior predicts: no innovation, no information
-                zp = ukf.Wm @ self._hx(ukf.sigmas_f, seg_last)
-                z = np.where(ok, z, zp)
-            ukf.update(z, R=np.diag(r), seg=seg_last)
-            nis = float(ukf.y @ ukf.SI @ ukf.y)
-            dof = int(ok.sum())
-            cnt.updates += 1
-            finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
-            if not finite or nis > tu.nis_gate * dof / DIM_Z:
-                # an outlier (or a filter gone astray): undo the update, keep the prior
-                ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
-                cnt.rejected_updates += 1
-                self._rejected_in_a_row += 1
-                self._nis.append(min(nis, 10.0 * tu.nis_gate) * DIM_Z / dof if finite
-                                 else 10.0 * tu.nis_gate)
-                if self._rejected_in_a_row >= tu.max_rejections:
-                    self._recover()
-            else:
-                self._rejected_in_a_row = 0
-                self._nis.append(nis * DIM_Z / dof)
-                self._symmetrise()
-            if self._recovering_left > 0:
-                self._recovering_left -= 1
-            elif (len(self._nis) == self._nis.maxlen
-                  and self._nis_mean() > 10.0 * tu.nis_degraded_ratio * DIM_Z):
-                # persistently far off although updates pass the gate: divergence
-                self._recover()
+        if predicted:
+            self._update(acc_block)
         cnt.update_wall_s += time.perf_counter() - t1
-        return self._derived(seg_last, t_ns)
+        return self._derived(segs[-1], t_ns)
 
     # -- outputs -----------------------------------------------------------------------------
 
-    def _nis_mean(self) -> float:
-        return sum(self._nis) / len(self._nis) if self._nis else float("nan")
-
-    def health(self) -> str:
+    def health(self) -> Health:
         if self._recovering_left > 0:
-            return "recovering"
-        if self._rejected_in_a_row > 0:
-            return "degraded"
-        if self._nis and self._nis_mean() > self.tuning.nis_degraded_ratio * DIM_Z:
-            return "degraded"
-        return "ok"
+            return Health.RECOVERING
+        if self._rejected_in_a_row > 0 or self.monitor.mean() > self.tuning.nis_degraded_ratio:
+            return Health.DEGRADED
+        limit = self.tuning.parameter_drift_sigmas * self.prior_std()
+        for i in self.parameter_index.values():
+            if abs(self.ukf.x[i]) > limit[i]:
+                return Health.DEGRADED
+        return Health.OK
+
+    @property
+    def noise_std_m_per_s2(self) -> np.ndarray:
+        """The estimated sensor noise std per channel (a_xp, a_yp, a_xg, a_yg)."""
+        return np.sqrt(self.noise_var)
+
+    def parameter_estimates(self) -> dict[str, tuple[float, float]]:
+        """(value, std) of each uncertain parameter in the state, SI (K_b in N/m^1.5, the
+        support's x stiffness in N/m, c_m in N s/m): the unscented transform of exp(theta)."""
+        ukf = self.ukf
+        pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
+        out = {}
+        for name, i in self.parameter_index.items():
+            v = self.model.P[PARAMETER_COLUMNS[name][0]] * np.exp(np.clip(pts[:, i], LN_MIN,
+                                                                          LN_MAX))
+            mean = float(ukf.Wm @ v)
+            out[name] = (mean, float(np.sqrt(max(ukf.Wc @ (v - mean) ** 2, 0.0))))
+        return out
 
     def _derived(self, seg: np.ndarray, t_ns: int) -> np.ndarray:
         """Unscented transform of the model's outputs (and the clearance) through (x, P)."""
         ukf = self.ukf
-        pts = ukf.points_fn.sigma_points(ukf.x, ukf.P)
-        ukf.next_sigmas = pts  # the next predict starts from the same (x, P)
-        _, aux = self._model_outputs(pts, seg)
-        c = self.clearances_of(pts[:, I_THETA])
-        vals = np.column_stack((aux, c))
+        pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
+        _, aux = self._outputs(pts, seg)
+        vals = np.column_stack((aux, self.clearances_of(pts[:, I_THETA])))
         mean = ukf.Wm @ vals
-        var = np.maximum(ukf.Wc @ (vals - mean) ** 2, 0.0)
-        std = np.sqrt(var)
+        std = np.sqrt(np.maximum(ukf.Wc @ (vals - mean) ** 2, 0.0))
         n = N_AUX
+        params = self.parameter_estimates()
+        kb = params.get("hertz_constant", (None, None))
+        ks = params.get("support_stiffness", (None, None))
         self.last_estimate = Estimate(
             t_ns=int(t_ns),
             center_distance_m=float(mean[A_L]), center_distance_std_m=float(std[A_L]),
@@ -430,8 +451,11 @@ class VirtualSensor:
             contact_ratio=float(mean[A_EPS]), contact_ratio_std=float(std[A_EPS]),
             half_backlash_m=float(mean[A_B]), half_backlash_std_m=float(std[A_B]),
             mesh_force_N=float(mean[A_F]), mesh_force_std_N=float(std[A_F]),
-            nis=self._nis_mean(),
-            health=self.health(),
+            nis=float(self.monitor.mean()),
+            health=self.health().value,
+            hertz_constant_N_per_m1p5=kb[0], hertz_constant_std_N_per_m1p5=kb[1],
+            support_stiffness_N_per_m=ks[0], support_stiffness_std_N_per_m=ks[1],
+            accel_noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())),
         )
         return mean[:n]
 
@@ -442,7 +466,7 @@ class VirtualSensor:
 
     @property
     def clearance_m(self) -> float:
-        return float(self.clearances_of(self.ukf.x[I_THETA:])[0])
+        return float(self.clearances_of(self.ukf.x[I_THETA:I_THETA + 1])[0])
 
     def _presettle(self, seg: np.ndarray) -> None:
         """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
@@ -457,11 +481,12 @@ class VirtualSensor:
         segs[:, SEG_TL1] = seg[SEG_TL0]
         segs[:, SEG_PHI0] = seg[SEG_PHI0] - w * h * np.arange(n, 0, -1)
         ys = np.ascontiguousarray(self.state[None, :])
-        c = self.clearances_of(self.ukf.x[I_THETA:])
+        x = self.ukf.x[None, :]
         step = tu.reference_max_step_s or tu.sigma_max_step_s
-        propagate_points(ys, c, segs, m.P, m.comp_p, m.comp_g, step, ys[0].copy(), 0.0, 0.0)
+        propagate_points(ys, self.constants_of(x), self.clearances_of(x[:, I_THETA]), segs,
+                         m.comp_p, m.comp_g, step, ys[0].copy(), m.P, 0.0, 0.0,
+                         np.empty((1, n, 4)))
         self.ukf.x[:N_STATE] = ys[0] / self.scale
-        self.ukf.next_sigmas = None
 
     # -- the Tracker protocol ------------------------------------------------------------------
 

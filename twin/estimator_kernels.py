@@ -1,4 +1,9 @@
-"""Compiled kernels of the UKF virtual sensor: all sigma points across k segments in one call."""
+"""Compiled kernels of the UKF virtual sensor: every sigma point across a cycle in one call.
+
+Each sigma point carries its own packed constants (a row of ``Ps``): the augmented
+parameters (bearing Hertz constant, support stiffness, mesh damping) differ from point to
+point. The loop over the points is the one to parallelise.
+"""
 
 from __future__ import annotations
 
@@ -6,29 +11,74 @@ import numpy as np
 from numba import njit
 
 from .integrate import advance_segment
-from .model import N_STATE
+from .model import AUTO_FLANK, N_AUX, N_STATE, SEG_H, rhs
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _accelerations(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
+                   comp_g: np.ndarray, clearance: float, dy: np.ndarray, aux: np.ndarray
+                   ) -> None:
+    """dy/dt at the end of ``seg``: dy[5:9] are the four gear-centre accelerations."""
+    rhs(seg[SEG_H], y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, dy, aux)
 
 
 @njit(cache=True, error_model="numpy")
-def propagate_points(ys: np.ndarray, clearances: np.ndarray, segs: np.ndarray, P: np.ndarray,
+def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs: np.ndarray,
                      comp_p: np.ndarray, comp_g: np.ndarray, max_step: float,
-                     y_ref: np.ndarray, clearance_ref: float, ref_step: float) -> None:
-    """Advance the N rows of ``ys`` in place across the segments ``segs`` (k, NSEG).
+                     y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: float,
+                     ref_step: float, acc: np.ndarray) -> None:
+    """Advance the N rows of ``ys`` in place across ``segs`` (k, NSEG); ``acc`` (N, k, 4)
+    receives each point's accelerations at the end of every segment (the samples' times).
 
-    With ``ref_step`` > 0, ``y_ref`` is advanced twice, with ``max_step`` and with the finer
-    ``ref_step``, and every row is shifted by the difference (defect correction): the points
-    keep the coarse step's differences between them while their common discretisation error
-    is that of the fine step. ``y_ref`` ends on the fine trajectory.
+    With ``ref_step`` > 0, ``y_ref`` (constants ``P_ref``) is advanced twice, with
+    ``max_step`` and with the finer ``ref_step``, and every point's state at the end and its
+    accelerations at every sample are shifted by the fine-minus-coarse difference (defect
+    correction): the points keep the coarse step's differences between them while their
+    common discretisation error is that of the fine step. ``y_ref`` ends on the fine
+    trajectory.
     """
     n_pts = ys.shape[0]
-    for n in range(n_pts):
-        for i in range(segs.shape[0]):
-            advance_segment(ys[n], segs[i], P, comp_p, comp_g, clearances[n], max_step)
+    k = segs.shape[0]
+    d_acc = np.zeros((k, 4))
+    d_end = np.zeros(N_STATE)
     if ref_step > 0.0:
+        dy = np.empty(N_STATE)
+        aux = np.empty(N_AUX)
         coarse = y_ref.copy()
-        for i in range(segs.shape[0]):
-            advance_segment(coarse, segs[i], P, comp_p, comp_g, clearance_ref, max_step)
-            advance_segment(y_ref, segs[i], P, comp_p, comp_g, clearance_ref, ref_step)
-        for n in range(n_pts):
-            for j in range(N_STATE):
-                ys[n, j] += y_ref[j] - coarse[j]
+        for i in range(k):
+            advance_segment(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, max_step)
+            advance_segment(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, ref_step)
+            _accelerations(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
+            for c in range(4):
+                d_acc[i, c] = -dy[5 + c]
+            _accelerations(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
+            for c in range(4):
+                d_acc[i, c] += dy[5 + c]
+        for j in range(N_STATE):
+            d_end[j] = y_ref[j] - coarse[j]
+    for n in range(n_pts):
+        dyn = np.empty(N_STATE)
+        auxn = np.empty(N_AUX)
+        for i in range(k):
+            advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
+            _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
+            for c in range(4):
+                acc[n, i, c] = dyn[5 + c] + d_acc[i, c]
+        for j in range(N_STATE):
+            ys[n, j] += d_end[j]
+
+
+@njit(cache=True, error_model="numpy")
+def outputs_of_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray,
+                      seg: np.ndarray, comp_p: np.ndarray, comp_g: np.ndarray,
+                      out_acc: np.ndarray, out_aux: np.ndarray) -> None:
+    """Accelerations (N, 4) and the model's derived outputs (N, N_AUX) of N states at the
+    end of ``seg``, each with its own constants."""
+    dy = np.empty(N_STATE)
+    aux = np.empty(N_AUX)
+    for n in range(ys.shape[0]):
+        _accelerations(ys[n], seg, Ps[n], comp_p, comp_g, clearances[n], dy, aux)
+        for c in range(4):
+            out_acc[n, c] = dy[5 + c]
+        for c in range(N_AUX):
+            out_aux[n, c] = aux[c]

@@ -289,118 +289,6 @@ class Solver:
 
 
 @dataclass(frozen=True)
-class EstimatorTuning:
-    """Settings of the UKF virtual sensor (twin/estimator.py); the defaults are the benchmarks'.
-
-    The filter state is the model's ten coordinates and rates, scaled (positions by
-    ``position_scale_m``, rates by ``velocity_scale_m_per_s``), plus ln(c / c_prior) of the
-    driving bearing's clearance c, which keeps c positive and makes its random walk relative.
-    """
-
-    sigma_points: str = "simplex"
-    """Steady-state points: ``simplex`` (n + 1 = 12: the stepper's cost is per point) or
-    ``merwe`` (2 n + 1 = 23)."""
-    startup_sigma_points: str = "merwe"
-    """Points while the uncertainty is large (for ``startup_s`` after a reset). filterpy's
-    simplex has no spread parameter: one point lies sqrt(n) = 3.3 std out along the last
-    direction (ln c: a factor 27 in clearance under the prior), and at 3500 rpm that lone
-    point led the first updates astray; Merwe's symmetric points at alpha sqrt(n) = 1.7 std
-    converged in every benchmark case."""
-    startup_s: float = 0.3
-    """Data time after a reset on ``startup_sigma_points``."""
-    merwe_alpha: float = 0.5
-    """Spread of the Merwe points; alpha in 0.3-1 keeps the central weight sane."""
-    merwe_beta: float = 2.0
-    merwe_kappa: float = 0.0
-    update_every_samples: int = 40
-    """Accelerometer samples per predict/update cycle (40 at 10 kHz: 250 Hz updates); the
-    prediction crosses them all in one compiled call and the update uses the last sample.
-    Python's share (filterpy, outputs: ~0.3 ms a cycle) is per cycle, the stepper's per
-    sample: at 3500 rpm 20 (500 Hz) ran ~20 % slower for the same clearance and a centre
-    distance error of 0.028 instead of 0.038 um RMS."""
-    sigma_max_step_s: float = 100e-6
-    """RK4 step of the sigma points: one step per 10 kHz sample (and the cuts at tooth
-    switching). Alone it is too coarse for the 2.7 kHz mesh mode (tens of m/s^2 of error); the
-    reference below removes the error common to all points."""
-    reference_max_step_s: float = 25e-6
-    """Finer step of a reference trajectory from the prior mean; each sigma point is shifted by
-    the reference's fine-minus-coarse difference (defect correction): the points keep the
-    coarse step's differences, the mean the fine step's accuracy. 0 disables it. 25 us, the
-    stepper's default (DTE error < 1e-3 of peak): in the benchmark's 14 scenarios it meets
-    every accuracy target (clearance within 0.33 um after 2 s, centre distance RMS
-    <= 0.053 um) ~10 % faster than 12.5 us. An early +0.5 um clearance bias at 1000 rpm with
-    25 us came from the plant's and the twin's shaft angles and block grids disagreeing, since
-    fixed (SpeedSample.angle_rad; blocks ending on the 1 kHz grid)."""
-    position_scale_m: float = 1e-6
-    """Unit of the scaled positions (1 um)."""
-    velocity_scale_m_per_s: float = 1e-3
-    """Unit of the scaled rates (1 mm/s: 1 um at about 160 Hz)."""
-    clearance_prior_m: float = 10e-6
-    """Prior bearing clearance (10 um)."""
-    clearance_prior_std_m: float = 10e-6
-    """Its standard deviation (10 um), i.e. a relative std of 1 on ln(c)."""
-    clearance_walk_per_sqrt_s: float = 0.04
-    """Random walk of ln(c): relative drift per square root of a second. Besides real wear it
-    keeps the clearance's std from collapsing below what the model's own errors justify (its
-    estimate moves by a few tenths of a um with speed, e.g. along a run-up)."""
-    accel_noise_std_m_per_s2: float = 0.2
-    """Measurement noise std per channel: the sensor's 0.1 m/s^2 plus the twin's own model
-    and discretisation error."""
-    process_accel_std_m_per_s2: float = 0.01
-    """Process noise: unmodelled force per unit mass on each coordinate, as white noise of this
-    std over one update interval. Q and R were tuned on the plant benchmark: lower values
-    (0.005, 0.15) fitted the nominal plant better but lost the clearance by 2.7 um under the
-    10 % model mismatch; these keep it within about 1 um there."""
-    presettle_s: float = 0.3
-    """On the first block after a reset, the start state (the static equilibrium) is first
-    run open loop for this long under that block's first speed and torques, ending at its
-    angle: the mesh-excited vibration is then in the state, and only the response to the
-    torque fluctuation is left to the filter. 0 disables it."""
-    initial_position_std_m: float = 2e-5
-    """Initial std of the coordinates about the pre-settled state."""
-    initial_velocity_std_m_per_s: float = 0.01
-    nis_window_updates: int = 100
-    """Updates in the windowed normalised-innovation-squared average (0.4 s at 250 Hz)."""
-    nis_gate: float = 60.0
-    """A single update whose NIS exceeds this is rejected (chi-square, 4 dof: p ~ 1e-11)."""
-    nis_degraded_ratio: float = 3.0
-    """Health is ``degraded`` when the windowed NIS exceeds this times its expectation (4)."""
-    max_rejections: int = 20
-    """Consecutive rejected updates after which the filter distrusts itself, re-inflates its
-    covariance and reports ``recovering``."""
-    recovery_inflation: float = 100.0
-    """Factor on the coordinates' covariance when recovering."""
-    recovery_updates: int = 100
-    """Updates the health stays ``recovering`` after a re-inflation (0.4 s at 250 Hz)."""
-    accel_limit_m_per_s2: float = 2e4
-    """Samples beyond this magnitude are absurd and never used."""
-
-    def __post_init__(self) -> None:
-        for name in ("sigma_points", "startup_sigma_points"):
-            if getattr(self, name) not in ("simplex", "merwe"):
-                raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
-                                     "allowed simplex, merwe")
-        for name in ("update_every_samples", "nis_window_updates", "max_rejections",
-                     "recovery_updates"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
-        _check("merwe_alpha", self.merwe_alpha, 0.0, 1.0, hi_open=False)
-        _check("merwe_beta", self.merwe_beta, 0.0, 10.0, lo_open=False)
-        _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)
-        _check("sigma_max_step_s", self.sigma_max_step_s, 1e-8, 1e-4, hi_open=False)
-        _check("reference_max_step_s", self.reference_max_step_s, 0.0, 1e-4, False, False)
-        _check("presettle_s", self.presettle_s, 0.0, 100.0, lo_open=False)
-        _check("startup_s", self.startup_s, 0.0, 100.0, lo_open=False)
-        for name in ("position_scale_m", "velocity_scale_m_per_s", "clearance_prior_m",
-                     "clearance_prior_std_m", "clearance_walk_per_sqrt_s",
-                     "accel_noise_std_m_per_s2", "process_accel_std_m_per_s2",
-                     "initial_position_std_m", "initial_velocity_std_m_per_s", "nis_gate",
-                     "nis_degraded_ratio", "recovery_inflation", "accel_limit_m_per_s2"):
-            _check(name, getattr(self, name), 0.0)
-
-
-@dataclass(frozen=True)
 class SystemParams:
     """Everything the model needs: a named, frozen parameter set."""
 
@@ -410,7 +298,6 @@ class SystemParams:
     driven_support: LinearSupport = field(default_factory=LinearSupport)
     loads: Loads = field(default_factory=Loads)
     solver: Solver = field(default_factory=Solver)
-    estimator: EstimatorTuning = field(default_factory=EstimatorTuning)
 
     def replace(self, **changes: object) -> SystemParams:
         """Copy with dotted-name changes, e.g. ``replace(**{"bearing.clearance_m": 2e-5})``."""
@@ -434,9 +321,11 @@ class SystemParams:
 
     @classmethod
     def from_dict(cls, data: dict) -> SystemParams:
+        """From ``to_dict``'s layout. Files written before the filter's settings moved out
+        (twin/estimator_tuning.py) may still hold an ``estimator`` group: it describes no
+        physics and is ignored."""
         kinds = {"gears": GearPair, "bearing": BallBearing, "driven_support": LinearSupport,
-                 "loads": Loads, "solver": Solver,
-                 "estimator": EstimatorTuning}
+                 "loads": Loads, "solver": Solver}
         kwargs: dict[str, object] = {"name": data.get("name", "custom")}
         for key, kind in kinds.items():
             if key in data:

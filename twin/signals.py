@@ -107,9 +107,18 @@ class Estimate:
     mesh_force_N: float
     mesh_force_std_N: float
     nis: float
-    """Normalised innovation squared, averaged over the last window."""
+    """Normalised innovation squared over its degrees of freedom (1 when the filter is
+    consistent), averaged over the last window; never NaN (0 before the first update)."""
     health: str
     """``ok``, ``degraded`` (innovations inconsistent), ``recovering`` (covariance re-inflated)."""
+    hertz_constant_N_per_m1p5: float | None = None
+    """Estimated Hertz constant K_b of the driving bearing (when the filter estimates it)."""
+    hertz_constant_std_N_per_m1p5: float | None = None
+    support_stiffness_N_per_m: float | None = None
+    """Estimated stiffness of the driven gear's support, x (y scales with it)."""
+    support_stiffness_std_N_per_m: float | None = None
+    accel_noise_std_m_per_s2: float | None = None
+    """The sensor noise std the filter estimates (rms over the channels)."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,150 @@
+"""Settings of the UKF virtual sensor (twin/estimator.py), apart from the plant's parameters.
+
+A parameter set (``twin.params.SystemParams``) describes a gearbox; this describes how the
+filter watches one. It is passed where it is used, ``VirtualSensor.from_params(params,
+tuning=...)``, so that recordings' ``true_parameters.json`` carries physics only.
+
+Uncertain parameters. Besides the bearing clearance, the filter knows that a real gearbox
+differs from its catalogue values. Each of them has a role:
+
+- ``estimate``: augmented to the UKF state as ln(value / nominal), with a Gaussian prior of
+  std ``*_ln_std`` and a slow random walk; the accelerometers update it.
+- ``consider``: in the state with its prior, but never updated (Schmidt's consider filter):
+  its mean stays nominal and its variance stays the prior's, while its cross-covariance makes
+  the other states (the clearance) carry its uncertainty instead of being biased by it.
+- ``fixed``: the nominal value, no uncertainty (fewer sigma points).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .params import ParameterError, _check
+
+PARAMETER_ROLES = ("estimate", "consider", "fixed")
+UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping")
+"""The model parameters the filter may carry (in state order after ln c):
+the driving bearing's Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness
+k_x = k_y (one common factor) and the mesh damping c_m (Appendix B)."""
+
+
+@dataclass(frozen=True)
+class EstimatorTuning:
+    """Settings of the UKF virtual sensor; the defaults are the benchmarks'."""
+
+    sigma_points: str = "simplex"
+    """Steady-state points: ``simplex`` (n + 1: the stepper's cost is per point) or
+    ``merwe`` (2 n + 1)."""
+    startup_sigma_points: str = "merwe"
+    """Points while the uncertainty is large (for ``startup_s`` after a reset): filterpy's
+    simplex puts one point sqrt(n) std out along the last direction, which at start-up led
+    the first updates astray; Merwe's symmetric points do not."""
+    startup_s: float = 0.3
+    """Data time after a reset on ``startup_sigma_points``."""
+    merwe_alpha: float = 0.5
+    merwe_beta: float = 2.0
+    merwe_kappa: float = 0.0
+    update_every_samples: int = 40
+    """Accelerometer samples per predict/update cycle; every sample of the cycle enters its
+    update (stacked, projected on the sigma points' span: see ``twin.estimator``)."""
+    sigma_max_step_s: float = 100e-6
+    """RK4 step of the sigma points (one per 10 kHz sample, plus the contact cuts)."""
+    reference_max_step_s: float = 25e-6
+    """Finer step of a reference trajectory from the prior mean (defect correction of the
+    states and of every sample's accelerations); 0 disables it."""
+    position_scale_m: float = 1e-6
+    velocity_scale_m_per_s: float = 1e-3
+    clearance_prior_m: float = 10e-6
+    clearance_prior_std_m: float = 10e-6
+    """Std of the clearance prior: a relative std of 1 on ln(c)."""
+    clearance_walk_per_sqrt_s: float = 0.04
+    """Random walk of ln(c) (wear, and the model's own errors along a speed change)."""
+    hertz_constant: str = "estimate"
+    hertz_constant_ln_std: float = 0.4
+    """Prior std of ln(K_b / K_b nominal): about -33 / +50 %."""
+    hertz_constant_walk_per_sqrt_s: float = 0.002
+    support_stiffness: str = "estimate"
+    support_stiffness_ln_std: float = 0.26
+    """Prior std of ln(k / k nominal) of the driven support: about +/-30 %."""
+    support_stiffness_walk_per_sqrt_s: float = 0.002
+    mesh_damping: str = "consider"
+    mesh_damping_ln_std: float = 0.26
+    """Prior std of ln(c_m / c_m nominal): about +/-30 %."""
+    mesh_damping_walk_per_sqrt_s: float = 0.0
+    accel_noise_std_m_per_s2: float = 0.2
+    """Initial measurement noise std per channel; the filter then estimates it from the part
+    of each cycle's residual that no state can explain (``noise_adapt_rate``)."""
+    noise_adapt_rate: float = 0.05
+    """Weight of each cycle's noise estimate in its running mean (0 keeps R fixed)."""
+    noise_floor_m_per_s2: float = 0.02
+    """Lower bound of the estimated noise std (the model's own discretisation error)."""
+    process_accel_std_m_per_s2: float = 0.01
+    """Unmodelled force per unit mass on each coordinate at ``process_reference_rpm``, as white
+    noise over one cycle (injected at the cycle's start, so the samples see it)."""
+    process_reference_rpm: float = 3500.0
+    process_speed_exponent: float = 2.0
+    """The unmodelled force grows as (speed / reference)^exponent above the reference speed:
+    the mesh excitation grows with the square of the speed, and at 6000 rpm the teeth
+    separate most of the time and the vibration does not repeat."""
+    presettle_s: float = 0.3
+    """Open-loop run of the start state under the first block's inputs; 0 disables it."""
+    initial_position_std_m: float = 2e-5
+    initial_velocity_std_m_per_s: float = 0.01
+    nis_window_updates: int = 100
+    """Updates in the windowed NIS ratio (NIS over its degrees of freedom: 1 when the filter is
+    consistent)."""
+    nis_gate_ratio: float = 4.0
+    """A single update whose NIS ratio exceeds this is rejected (chi-square with ~15 dof:
+    p ~ 1e-7)."""
+    nis_degraded_ratio: float = 1.6
+    """Health is ``degraded`` while the windowed NIS ratio exceeds this."""
+    nis_recover_ratio: float = 4.0
+    """A windowed NIS ratio above this re-inflates the covariance (``recovering``)."""
+    parameter_drift_sigmas: float = 3.0
+    """Health is ``degraded`` while an estimated parameter lies this many prior stds from its
+    nominal value: the model no longer describes the gearbox within its priors."""
+    max_rejections: int = 20
+    recovery_inflation: float = 100.0
+    """Factor on the covariance of the coordinates, the clearance and the parameters when
+    recovering (the parameters' variances capped at their priors)."""
+    recovery_updates: int = 100
+    accel_limit_m_per_s2: float = 2e4
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_points", "startup_sigma_points"):
+            if getattr(self, name) not in ("simplex", "merwe"):
+                raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
+                                     "allowed simplex, merwe")
+        for name in UNCERTAIN_PARAMETERS:
+            if getattr(self, name) not in PARAMETER_ROLES:
+                raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
+                                     f"allowed {', '.join(PARAMETER_ROLES)}")
+            _check(f"{name}_ln_std", getattr(self, f"{name}_ln_std"), 0.0)
+            _check(f"{name}_walk_per_sqrt_s", getattr(self, f"{name}_walk_per_sqrt_s"), 0.0,
+                   lo_open=False)
+        for name in ("update_every_samples", "nis_window_updates", "max_rejections",
+                     "recovery_updates"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        _check("merwe_alpha", self.merwe_alpha, 0.0, 1.0, hi_open=False)
+        _check("merwe_beta", self.merwe_beta, 0.0, 10.0, lo_open=False)
+        _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)
+        _check("sigma_max_step_s", self.sigma_max_step_s, 1e-8, 1e-4, hi_open=False)
+        _check("reference_max_step_s", self.reference_max_step_s, 0.0, 1e-4, False, False)
+        _check("presettle_s", self.presettle_s, 0.0, 100.0, lo_open=False)
+        _check("startup_s", self.startup_s, 0.0, 100.0, lo_open=False)
+        _check("noise_adapt_rate", self.noise_adapt_rate, 0.0, 1.0, False, False)
+        _check("process_speed_exponent", self.process_speed_exponent, 0.0, 4.0, False, False)
+        for name in ("position_scale_m", "velocity_scale_m_per_s", "clearance_prior_m",
+                     "clearance_prior_std_m", "clearance_walk_per_sqrt_s",
+                     "accel_noise_std_m_per_s2", "noise_floor_m_per_s2",
+                     "process_accel_std_m_per_s2", "process_reference_rpm",
+                     "initial_position_std_m", "initial_velocity_std_m_per_s",
+                     "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
+                     "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
+            _check(name, getattr(self, name), 0.0)
+
+    def parameter_roles(self) -> dict[str, str]:
+        """Role of each uncertain parameter, in state order."""
+        return {name: getattr(self, name) for name in UNCERTAIN_PARAMETERS}
