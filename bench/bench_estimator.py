@@ -24,9 +24,9 @@ import time
 import numpy as np
 
 from twin.drives import Drive
-from twin.estimator import VirtualSensor
-from twin.model import build_model
+from twin.estimator import PARAMETER_COLUMNS, VirtualSensor
 from twin.estimator_tuning import EstimatorTuning
+from twin.model import build_model
 from twin.params import song2025
 from twin.plant import Plant
 from twin.signals import AccelBlock, TruthState
@@ -42,6 +42,9 @@ class Scenario:
     drive: Drive
     duration_s: float
     mismatch: bool = False
+    plant_changes: dict = dataclasses.field(default_factory=dict)
+    """Relative factors on the plant's parameters (dotted names), e.g. K_b x 1.05."""
+    noise_m_per_s2: float = 0.1
 
 
 def scenarios(quick: bool) -> list[Scenario]:
@@ -62,6 +65,48 @@ def scenarios(quick: bool) -> list[Scenario]:
     return out
 
 
+KB = "bearing.hertz_constant_N_per_m1p5"
+SUP = ("driven_support.stiffness_x_N_per_m", "driven_support.stiffness_y_N_per_m")
+DAMP = "gears.mesh_damping_ratio"
+
+
+def mismatch_scenarios(duration_s: float = 4.0) -> list[Scenario]:
+    """The plant differs from the twin (issue 11's table, 3500 rpm, true clearance 17 um)."""
+    d = Drive.from_params(song2025(), speed_rpm=3500.0)
+    c = 17e-6
+    cases: list[tuple[str, dict, float]] = [("nominal", {}, 0.1)]
+    for f in (0.95, 1.05, 0.8, 1.25):
+        cases.append((f"K_b x{f:g}", {KB: f}, 0.1))
+    for f in (0.8, 1.2):
+        cases.append((f"support x{f:g}", dict.fromkeys(SUP, f), 0.1))
+    for f in (0.7, 1.3):
+        cases.append((f"damping x{f:g}", {DAMP: f}, 0.1))
+    cases.append(("K_b x1.1 damp x1.2 sup x0.9 n0.2", {KB: 1.1, DAMP: 1.2,
+                                                      **dict.fromkeys(SUP, 0.9)}, 0.2))
+    for n in (0.3, 1.0):
+        cases.append((f"noise {n:g}", {}, n))
+    return [Scenario(name, c, d, duration_s, plant_changes=ch, noise_m_per_s2=n)
+            for name, ch, n in cases]
+
+
+def speed_scenarios(duration_s: float = 4.0) -> list[Scenario]:
+    """Plant == model over the speed range, run-ups, load steps and light load."""
+    p = song2025()
+    out = [Scenario(f"c=17um {rpm:g}rpm", 17e-6, Drive.from_params(p, speed_rpm=rpm),
+                    duration_s) for rpm in (300.0, 1000.0, 3500.0, 6000.0)]
+    out.append(Scenario("c=8um 6000rpm", 8e-6, Drive.from_params(p, speed_rpm=6000.0),
+                        duration_s))
+    out.append(Scenario("c=17um run-up 300-6000", 17e-6, Drive.from_params(
+        p, speed_rpm=300.0, to_speed_rpm=6000.0, ramp_start_s=0.5, ramp_end_s=3.5), duration_s))
+    out.append(Scenario("c=17um load steps 3500", 17e-6, Drive.from_params(
+        p, speed_rpm=3500.0, load_steps=((1.5, 150.0), (2.5, -250.0))), duration_s))
+    light = dataclasses.replace(Drive.from_params(p, speed_rpm=3500.0), input_torque_mean_Nm=20.0,
+                                load_torque_mean_Nm=20.0, input_torque_amplitude_Nm=10.0,
+                                load_torque_amplitude_Nm=10.0)
+    out.append(Scenario("c=17um light load 3500", 17e-6, light, duration_s))
+    return out
+
+
 def plant_params(sc: Scenario):
     p = song2025().replace(**{"bearing.clearance_m": sc.clearance_m})
     if sc.mismatch:
@@ -69,7 +114,11 @@ def plant_params(sc: Scenario):
         p = p.replace(**{"gears.mesh_damping_ratio": g.mesh_damping_ratio * 1.1,
                          "driven_support.stiffness_x_N_per_m": s.stiffness_x_N_per_m * 1.1,
                          "driven_support.stiffness_y_N_per_m": s.stiffness_y_N_per_m * 1.1})
-    return p
+    changes = {}
+    for key, factor in sc.plant_changes.items():
+        group, name = key.split(".", 1)
+        changes[key] = getattr(getattr(p, group), name) * factor
+    return p.replace(**changes) if changes else p
 
 
 def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
@@ -77,7 +126,8 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
     """Stream the plant into the estimator; score it."""
     twin_params = song2025()
     model = build_model(twin_params) if model is None else model
-    plant = Plant(plant_params(sc), sc.drive, seed=seed, settle_s=SETTLE_S)
+    plant = Plant(plant_params(sc), sc.drive, seed=seed, settle_s=SETTLE_S,
+                  accel_noise_rms_m_per_s2=sc.noise_m_per_s2)
     dt = 1e-4
     # the plant's nominal angle at data time 0 (its settling starts at angle 0): the estimator
     # starts there, so that sample k ends its k-th segment and its update cycles end on the
@@ -149,6 +199,9 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
         "health_after_2s": {h: health[i2:].count(h) for h in sorted(set(health[i2:]))},
         "nis_final": float(rows[-1][6]),
         "noise_std": float(est.last_estimate.accel_noise_std_m_per_s2 or 0.0),
+        "parameters": {k: (v / est.model.P[PARAMETER_COLUMNS[k][0]], s / v)
+                       for k, (v, s) in est.parameter_estimates().items()},
+        "cycle_ms": 1e3 * wall / max(1, len(rows)),
         "updates": est.counters.updates,
         "rejected": est.counters.rejected_updates,
         "recoveries": est.counters.recoveries,
@@ -218,6 +271,10 @@ def run_loop(rpm: float, clearance_m: float, duration_s: float, tuning: Estimato
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two short scenarios")
+    ap.add_argument("--mismatch", action="store_true",
+                    help="the plant differs from the twin (issue 11's cases) instead")
+    ap.add_argument("--speeds", action="store_true",
+                    help="plant == model from 300 to 6000 rpm, run-up, load steps, light load")
     ap.add_argument("--only", default="", help="run scenarios whose name contains this")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override an EstimatorTuning field (repeatable)")
@@ -236,14 +293,20 @@ def main(argv: list[str] | None = None) -> int:
                       if f.name in changes} or "defaults")
     model = build_model(song2025())
     results = []
-    for sc in scenarios(args.quick):
+    if args.mismatch:
+        chosen = mismatch_scenarios()
+    elif args.speeds:
+        chosen = speed_scenarios()
+    else:
+        chosen = scenarios(args.quick)
+    for sc in chosen:
         if args.only and args.only not in sc.name:
             continue
         if args.duration:
             sc.duration_s = args.duration
         r = run(sc, tuning, model, trace=args.trace)
         results.append(r)
-        print(f"{r['scenario']:26s} c@2s {r['clearance_at_2s_um']:6.2f} um "
+        print(f"{r['scenario']:32s} c@2s {r['clearance_at_2s_um']:6.2f} um "
               f"(true {r['clearance_true_um']:g}) final {r['clearance_final_um']:6.2f}"
               f"+-{r['clearance_std_final_um']:.2f} maxerr>2s "
               f"{r['clearance_max_err_after_2s_um']:5.2f} cov2s "
@@ -253,7 +316,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['centre_distance_2sigma_coverage']:.2f} | nis {r['nis_final']:.1f} "
               f"R {r['noise_std']:.3f} "
               f"{r['health_after_2s']} rej {r['rejected']}/{r['updates']} | "
-              f"RT x{r['realtime_factor']:.2f} (predict {r['predict_share']:.0%})",
+              f"RT x{r['realtime_factor']:.2f} (predict {r['predict_share']:.0%}, "
+              f"{r['cycle_ms']:.2f} ms/cycle) | "
+              + " ".join(f"{k[:4]} x{v:.3f}+-{s:.1%}" for k, (v, s) in r["parameters"].items()),
               flush=True)
     if args.loop:
         r = run_loop(3500.0, 20e-6, args.duration or 3.0, tuning, model)

@@ -37,24 +37,42 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import MerweScaledSigmaPoints
 
 from .estimator_health import Health, NisMonitor
 from .estimator_kernels import outputs_of_points, propagate_points
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
+from .estimator_update import (
+    adapt_noise_variance,
+    consider_update,
+    process_noise,
+    project_on_span,
+)
 from .model import (
-    A_ALPHA, A_B, A_EPS, A_F, A_L, CM, KB, KXG, KYG, N_AUX, N_STATE, NSEG, SEG_H, SEG_PHI0,
-    SEG_TIN0, SEG_TIN1, SEG_TL0, SEG_TL1, SEG_W0, SEG_W1, Model, build_model,
+    A_ALPHA,
+    A_B,
+    A_EPS,
+    A_F,
+    A_L,
+    CM,
+    KB,
+    KXG,
+    KYG,
+    N_AUX,
+    N_STATE,
+    SEG_H,
+    SEG_W0,
+    Model,
+    build_model,
 )
 from .params import SystemParams
 from .signals import Estimate
 from .simulation import static_equilibrium
-from .tracking import TrackerOutput, twin_state_from
+from .tracking import TrackerOutput, settling_segments, twin_state_from
 
 __all__ = ["VirtualSensor", "EstimatorTuning", "Health", "BatchedUKF",
-           "CachedSimplexSigmaPoints", "robust_sqrt", "I_THETA"]
+           "CachedSimplexSigmaPoints", "robust_sqrt", "I_THETA", "project_on_span"]
 
 DIM_Z = 4
 I_THETA = N_STATE
@@ -64,9 +82,6 @@ hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta)."""
-NOISE_RATIO_CAP = 9.0
-"""Largest per-cycle noise-variance ratio the R estimate takes in: a burst of outliers must
-not blind the filter for seconds."""
 
 
 @dataclass
@@ -217,23 +232,11 @@ class VirtualSensor:
     # -- one cycle -----------------------------------------------------------------------------
 
     def process_noise(self, dt: float, speed_rad_s: float) -> np.ndarray:
-        """Q over one cycle: white unmodelled force on each coordinate (growing with speed
-        above ``process_reference_rpm``) and the random walks of the logarithms."""
-        tu = self.tuning
-        rpm = abs(speed_rad_s) * 30.0 / math.pi
-        f = max(1.0, rpm / tu.process_reference_rpm) ** tu.process_speed_exponent
-        q = np.zeros((self.dim_x, self.dim_x))
-        block = Q_discrete_white_noise(2, dt=dt, var=(tu.process_accel_std_m_per_s2 * f) ** 2)
-        sp, sv = tu.position_scale_m, tu.velocity_scale_m_per_s
-        block = block / np.array([[sp * sp, sp * sv], [sp * sv, sv * sv]])
-        for i in range(5):
-            q[i, i], q[i, i + 5] = block[0, 0], block[0, 1]
-            q[i + 5, i], q[i + 5, i + 5] = block[1, 0], block[1, 1]
-        q[I_THETA, I_THETA] = tu.clearance_walk_per_sqrt_s ** 2 * dt
-        for name, i in self.parameter_index.items():
-            if i not in self._consider:
-                q[i, i] = getattr(tu, f"{name}_walk_per_sqrt_s") ** 2 * dt
-        return q
+        """Q over one cycle (``twin.estimator_update.process_noise``)."""
+        walks = {i: 0.0 if i in self._consider else
+                 getattr(self.tuning, f"{name}_walk_per_sqrt_s")
+                 for name, i in self.parameter_index.items()}
+        return process_noise(self.tuning, self.dim_x, walks, dt, speed_rad_s)
 
     def _usable(self, block: np.ndarray) -> np.ndarray:
         """Per sample and channel: finite, plausible, and the channel not stuck."""
@@ -316,19 +319,12 @@ class VirtualSensor:
             return
         sig = np.sqrt(self.noise_var)
         n_pts = self._pred_acc.shape[0]
+        # whitened: R = I, so the projection below keeps every sample's information
         hw = (self._pred_acc / sig).reshape(n_pts, -1)[:, mask]
         zw = (np.where(ok, block, 0.0) / sig).ravel()[mask]
-        zbar = ukf.Wm @ hw
-        if m > n_pts:
-            basis, _ = np.linalg.qr((hw - zbar).T)
-        else:
-            basis = np.eye(m)
-        dof = basis.shape[1]
-        hz = hw @ basis
-        e = zw - zbar
-        e_par = e @ basis
-        e_perp = e - basis @ e_par
-        ukf.update(e_par + zbar @ basis, R=np.eye(dof), hx=lambda _s: hz)
+        z, hz, e_perp = project_on_span(hw, zw, ukf.Wm)
+        dof = z.size
+        ukf.update(z, R=np.eye(dof), hx=lambda _s: hz)
         nis = float(ukf.y @ ukf.SI @ ukf.y)
         ratio = nis / dof
         cnt.updates += 1
@@ -361,30 +357,16 @@ class VirtualSensor:
 
     def _adapt_noise(self, e_perp: np.ndarray, ok: np.ndarray, mask: np.ndarray,
                      span_share: float) -> None:
-        """R from the residual no state explains (whitened: 1 when R is right)."""
-        rate = self.tuning.noise_adapt_rate
-        if rate <= 0.0 or span_share >= 0.5:
-            return
-        ch = np.broadcast_to(np.arange(DIM_Z), ok.shape).ravel()[mask]
-        sq = np.bincount(ch, weights=e_perp * e_perp, minlength=DIM_Z)
-        n = np.bincount(ch, minlength=DIM_Z) * (1.0 - span_share)
-        has = n >= 4
-        ratio = np.minimum(sq[has] / n[has], NOISE_RATIO_CAP)
-        self.noise_var[has] *= (1.0 - rate) + rate * ratio
-        np.maximum(self.noise_var, self.tuning.noise_floor_m_per_s2 ** 2, out=self.noise_var)
+        tu = self.tuning
+        if tu.noise_adapt_rate > 0.0:
+            adapt_noise_variance(self.noise_var, e_perp, ok, mask, span_share,
+                                 tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
 
     def _consider_step(self) -> None:
-        """Schmidt's consider update: the gain's rows of the consider parameters are zero
-        (their mean and variance stay the prior's), the rest keeps filterpy's optimal gain."""
-        if not self._consider:
-            return
-        ukf = self.ukf
-        k, s = ukf.K, ukf.S
-        ks = k.copy()
-        ks[self._consider] = 0.0
-        ukf.x = ukf.x_prior + ks @ ukf.y
-        ksk = ks @ s @ k.T
-        ukf.P = ukf.P_prior - ksk - ksk.T + ks @ s @ ks.T
+        if self._consider:
+            ukf = self.ukf
+            ukf.x, ukf.P = consider_update(ukf.x_prior, ukf.P_prior, ukf.K, ukf.S, ukf.y,
+                                           self._consider)
 
     def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
         """Predict across ``segs``, update with all its samples; returns the posterior aux."""
@@ -440,6 +422,8 @@ class VirtualSensor:
         mean = ukf.Wm @ vals
         std = np.sqrt(np.maximum(ukf.Wc @ (vals - mean) ** 2, 0.0))
         n = N_AUX
+        std[n] = math.hypot(std[n], self.tuning.clearance_model_std_m)
+        std[A_L] = math.hypot(std[A_L], self.tuning.center_distance_model_std_m)
         params = self.parameter_estimates()
         kb = params.get("hertz_constant", (None, None))
         ks = params.get("support_stiffness", (None, None))
@@ -471,21 +455,13 @@ class VirtualSensor:
     def _presettle(self, seg: np.ndarray) -> None:
         """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
         tu, m = self.tuning, self.model
-        h = float(seg[SEG_H])
-        n = max(1, int(round(tu.presettle_s / h)))
-        w = float(seg[SEG_W0])
-        segs = np.empty((n, NSEG))
-        segs[:] = seg
-        segs[:, SEG_W1] = w
-        segs[:, SEG_TIN1] = seg[SEG_TIN0]
-        segs[:, SEG_TL1] = seg[SEG_TL0]
-        segs[:, SEG_PHI0] = seg[SEG_PHI0] - w * h * np.arange(n, 0, -1)
+        segs = settling_segments(seg, tu.presettle_s)
         ys = np.ascontiguousarray(self.state[None, :])
         x = self.ukf.x[None, :]
         step = tu.reference_max_step_s or tu.sigma_max_step_s
         propagate_points(ys, self.constants_of(x), self.clearances_of(x[:, I_THETA]), segs,
                          m.comp_p, m.comp_g, step, ys[0].copy(), m.P, 0.0, 0.0,
-                         np.empty((1, n, 4)))
+                         np.empty((1, segs.shape[0], 4)))
         self.ukf.x[:N_STATE] = ys[0] / self.scale
 
     # -- the Tracker protocol ------------------------------------------------------------------

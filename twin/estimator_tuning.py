@@ -47,9 +47,12 @@ class EstimatorTuning:
     update_every_samples: int = 40
     """Accelerometer samples per predict/update cycle; every sample of the cycle enters its
     update (stacked, projected on the sigma points' span: see ``twin.estimator``)."""
-    sigma_max_step_s: float = 100e-6
-    """RK4 step of the sigma points (one per 10 kHz sample, plus the contact cuts)."""
-    reference_max_step_s: float = 25e-6
+    sigma_max_step_s: float = 50e-6
+    """RK4 step of the sigma points (two per 10 kHz sample, plus the contact cuts). With every
+    sample in the update the discretisation error is what limits the filter: at 100 us the
+    residual no state explains was 0.37 m/s^2 (the sensor's 0.1 plus the points' own step
+    error), at 50 us with a 12.5 us reference it is the sensor's 0.10."""
+    reference_max_step_s: float = 12.5e-6
     """Finer step of a reference trajectory from the prior mean (defect correction of the
     states and of every sample's accelerations); 0 disables it."""
     position_scale_m: float = 1e-6
@@ -59,6 +62,14 @@ class EstimatorTuning:
     """Std of the clearance prior: a relative std of 1 on ln(c)."""
     clearance_walk_per_sqrt_s: float = 0.04
     """Random walk of ln(c) (wear, and the model's own errors along a speed change)."""
+    clearance_model_std_m: float = 0.15e-6
+    """The twin's own model error as a clearance std, added in quadrature to the filter's:
+    with the plant equal to the model, the twin's coarser steps (50 / 12.5 us against the
+    plant's 5 us) move the clearance estimate by up to about 0.3 um at 3500 rpm, a bias the
+    noise-only posterior does not know of (bench/bench_estimator.py)."""
+    center_distance_model_std_m: float = 0.02e-6
+    """The same for the centre distance (its error RMS is 0.02-0.05 um with the plant equal to
+    the model)."""
     hertz_constant: str = "estimate"
     hertz_constant_ln_std: float = 0.4
     """Prior std of ln(K_b / K_b nominal): about -33 / +50 %."""
@@ -67,10 +78,13 @@ class EstimatorTuning:
     support_stiffness_ln_std: float = 0.26
     """Prior std of ln(k / k nominal) of the driven support: about +/-30 %."""
     support_stiffness_walk_per_sqrt_s: float = 0.002
-    mesh_damping: str = "consider"
+    mesh_damping: str = "estimate"
     mesh_damping_ln_std: float = 0.26
-    """Prior std of ln(c_m / c_m nominal): about +/-30 %."""
-    mesh_damping_walk_per_sqrt_s: float = 0.0
+    """Prior std of ln(c_m / c_m nominal): about +/-30 %. The damping is strongly
+    identifiable (the mesh mode's decay is in every cycle's samples), so it is estimated: as a
+    consider parameter its +/-30 % spread the points' predicted samples 100-fold beyond the
+    noise, past where the unscented linearisation holds."""
+    mesh_damping_walk_per_sqrt_s: float = 0.002
     accel_noise_std_m_per_s2: float = 0.2
     """Initial measurement noise std per channel; the filter then estimates it from the part
     of each cycle's residual that no state can explain (``noise_adapt_rate``)."""
@@ -139,6 +153,7 @@ class EstimatorTuning:
         for name in ("position_scale_m", "velocity_scale_m_per_s", "clearance_prior_m",
                      "clearance_prior_std_m", "clearance_walk_per_sqrt_s",
                      "accel_noise_std_m_per_s2", "noise_floor_m_per_s2",
+                     "clearance_model_std_m", "center_distance_model_std_m",
                      "process_accel_std_m_per_s2", "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
                      "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",

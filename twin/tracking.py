@@ -26,6 +26,15 @@ from .model import (
     A_L,
     N_AUX,
     N_STATE,
+    NSEG,
+    SEG_H,
+    SEG_PHI0,
+    SEG_TIN0,
+    SEG_TIN1,
+    SEG_TL0,
+    SEG_TL1,
+    SEG_W0,
+    SEG_W1,
     Model,
 )
 from .signals import Estimate, TwinState
@@ -71,6 +80,22 @@ def twin_state_from(t_ns: int, aux: np.ndarray, y: np.ndarray, clearance_m: floa
         y_g_m=float(y[3]),
         bearing_clearance_m=float(clearance_m),
     )
+
+
+def settling_segments(seg: np.ndarray, duration_s: float) -> np.ndarray:
+    """Segments of ``seg``'s length holding its initial speed and torques for about
+    ``duration_s``, ending at its start angle: a start state run across them carries the
+    vibration those inputs excite."""
+    h = float(seg[SEG_H])
+    n = max(1, int(round(duration_s / h)))
+    w = float(seg[SEG_W0])
+    segs = np.empty((n, NSEG))
+    segs[:] = seg
+    segs[:, SEG_W1] = w
+    segs[:, SEG_TIN1] = seg[SEG_TIN0]
+    segs[:, SEG_TL1] = seg[SEG_TL0]
+    segs[:, SEG_PHI0] = seg[SEG_PHI0] - w * h * np.arange(n, 0, -1)
+    return segs
 
 
 class OpenLoopTracker:

@@ -1,5 +1,6 @@
-"""The UKF virtual sensor: filterpy's math through the batched hooks, convergence on the plant,
-and the handling of faulty samples."""
+"""The UKF virtual sensor against the truth of a simulated plant: convergence, honest
+uncertainty (2-sigma coverage beside every error), plants that differ from the twin, noisier
+sensors, faulty samples. The filter's arithmetic is tested in test_estimator_ukf.py."""
 
 from __future__ import annotations
 
@@ -8,23 +9,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-from filterpy.kalman import (
-    KalmanFilter,
-    MerweScaledSigmaPoints,
-    SimplexSigmaPoints,
-    UnscentedKalmanFilter,
-)
-
 from twin.drives import Drive
-from twin.estimator import (
-    I_THETA,
-    BatchedUKF,
-    CachedSimplexSigmaPoints,
-    VirtualSensor,
-    robust_sqrt,
-)
+from twin.estimator import I_THETA, VirtualSensor
+from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
-from twin.params import EstimatorTuning, ParameterError, song2025
+from twin.params import song2025
 from twin.plant import Plant
 from twin.signals import AccelBlock, TruthState
 from twin.simulation import segment_table
@@ -32,7 +21,7 @@ from twin.tracking import Tracker
 
 DT = 1e-4
 SETTLE_S = 0.3
-K = song2025().estimator.update_every_samples
+K = EstimatorTuning().update_every_samples
 
 
 @pytest.fixture(scope="module")
@@ -40,138 +29,19 @@ def model():
     return build_model(song2025())
 
 
-# --- filterpy's math through the hooks ---------------------------------------------------------
-
-
-def test_cached_simplex_points_are_filterpys():
-    rng = np.random.default_rng(3)
-    a = rng.normal(size=(11, 11))
-    p = a @ a.T + 0.1 * np.eye(11)
-    x = rng.normal(size=11)
-    stock = SimplexSigmaPoints(11).sigma_points(x, p)
-    cached = CachedSimplexSigmaPoints(11)
-    pts = cached.sigma_points(x, p)
-    np.testing.assert_allclose(pts, stock, rtol=0, atol=1e-12)
-    # and they carry the mean and covariance (n + 1 points, equal weights)
-    np.testing.assert_allclose(cached.Wm @ pts, x, atol=1e-12)
-    np.testing.assert_allclose(((pts - x).T * cached.Wc) @ (pts - x), p, atol=1e-10)
-
-
-def test_robust_sqrt_is_an_upper_factor_and_survives_indefinite_matrices():
-    rng = np.random.default_rng(4)
-    a = rng.normal(size=(6, 6))
-    p = a @ a.T + np.eye(6)
-    u = robust_sqrt(p)
-    np.testing.assert_allclose(u, np.triu(u))  # Cholesky's upper factor when it exists
-    np.testing.assert_allclose(u.T @ u, p, rtol=1e-12, atol=1e-12)
-    bad = p.copy()
-    bad[0, 0] = -1.0  # indefinite: Cholesky fails
-    with pytest.raises(np.linalg.LinAlgError):
-        np.linalg.cholesky(bad)
-    u = robust_sqrt(bad)
-    assert np.all(np.isfinite(u))
-    w, v = np.linalg.eigh(bad)
-    clipped = (v * np.clip(w, 0.0, None)) @ v.T
-    np.testing.assert_allclose(u.T @ u, clipped, atol=1e-9)
-
-
-def _model_filters(model, points_stock, points_batched):
-    """The stock filterpy UKF (fx, hx per point) and BatchedUKF on the gear model."""
-    est = VirtualSensor.from_params(song2025(), 300.0, 300.0, model=model)
-    fx_batch, hx_batch = est._fx, est._hx
-
-    def fx_one(x, dt, segs):
-        return fx_batch(x[None, :], dt, segs)[0]
-
-    def hx_one(x, seg):
-        return hx_batch(x[None, :], seg)[0]
-
-    stock = UnscentedKalmanFilter(11, 4, 1e-3, hx=hx_one, fx=fx_one, points=points_stock)
-    batched = BatchedUKF(11, 4, 1e-3, hx=hx_batch, fx=fx_batch, points=points_batched)
-    for f in (stock, batched):
-        f.x = est.ukf.x.copy()
-        f.P = est.initial_covariance() * 1e-4
-        f.Q = est._process_noise(1e-3)
-        f.R = np.eye(4) * 0.25
-    return est, stock, batched
-
-
-@pytest.mark.parametrize("kind", ["merwe", "simplex"])
-def test_batched_hooks_give_stock_filterpy_results(model, kind):
-    if kind == "merwe":
-        pts = [MerweScaledSigmaPoints(11, 0.5, 2.0, 0.0, sqrt_method=robust_sqrt)
-               for _ in range(2)]
-    else:
-        pts = [SimplexSigmaPoints(11, sqrt_method=robust_sqrt),
-               CachedSimplexSigmaPoints(11, sqrt_method=robust_sqrt)]
-    est, stock, batched = _model_filters(model, *pts)
-    drive = Drive.from_params(song2025(), speed_rpm=2000.0)
-    segs, _ = segment_table(drive, 0.0, 30, DT, 0.0)
-    rng = np.random.default_rng(5)
-    # the reference trajectory (defect correction) starts from the prior mean: stock fx is
-    # called per point, so switch it off for an exact comparison
-    est.tuning = dataclasses.replace(est.tuning, reference_max_step_s=0.0)
-    for c in range(3):
-        s = segs[10 * c:10 * c + 10]
-        z = rng.normal(size=4) * 5.0
-        for f in (stock, batched):
-            f.predict(dt=1e-3, segs=s)
-            f.update(z, seg=s[-1])
-        # round-off only: the stiff model amplifies the last bits of the vectorised sums
-        scale_x = np.max(np.abs(stock.x))
-        np.testing.assert_allclose(batched.x, stock.x, rtol=0, atol=1e-9 * scale_x)
-        np.testing.assert_allclose(batched.P, stock.P, rtol=0,
-                                   atol=1e-7 * np.max(np.abs(stock.P)))
-    assert np.max(np.abs(batched.x - est.ukf.x)) > 1e-6  # the filter did move
-
-
-def test_ukf_equals_linear_kalman_filter_on_a_linear_problem():
-    """A damped oscillator observed in position and acceleration: with a linear model the
-    unscented transform is exact, so the UKF must be filterpy's KalmanFilter."""
-    dt, w, zeta = 0.05, 2.0, 0.05
-    a = np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]])
-    f_mat = np.eye(2) + a * dt + a @ a * dt * dt / 2  # any linear map will do
-    h_mat = np.array([[1.0, 0.0], [-w * w, -2 * zeta * w]])
-    q = np.array([[1e-4, 0.0], [0.0, 1e-3]])
-    r = np.diag([1e-2, 1e-2])
-    kf = KalmanFilter(dim_x=2, dim_z=2)
-    kf.F, kf.H, kf.Q, kf.R = f_mat, h_mat, q, r
-    kf.x = np.array([[1.0], [0.0]])
-    kf.P = np.eye(2) * 0.5
-    ukf = BatchedUKF(2, 2, dt, hx=lambda s: s @ h_mat.T, fx=lambda s, dt: s @ f_mat.T,
-                     points=MerweScaledSigmaPoints(2, 0.5, 2.0, 0.0))
-    ukf.x, ukf.P, ukf.Q, ukf.R = np.array([1.0, 0.0]), np.eye(2) * 0.5, q, r
-    rng = np.random.default_rng(6)
-    x_true = np.array([1.2, 0.3])
-    for _ in range(60):
-        x_true = f_mat @ x_true
-        z = h_mat @ x_true + rng.normal(size=2) * np.sqrt(np.diag(r))
-        kf.predict()
-        kf.update(z)
-        ukf.predict()
-        ukf.update(z)
-        np.testing.assert_allclose(ukf.x, kf.x.ravel(), rtol=1e-9, atol=1e-12)
-        # KalmanFilter uses the Joseph form, the UKF P - K S K^T: equal up to cancellation
-        np.testing.assert_allclose(ukf.P, kf.P, rtol=1e-9, atol=1e-12 * np.max(np.abs(kf.P)))
-
-
-def test_tuning_is_validated():
-    with pytest.raises(ParameterError, match="sigma_points"):
-        EstimatorTuning(sigma_points="julier")
-    with pytest.raises(ParameterError, match="update_every_samples"):
-        EstimatorTuning(update_every_samples=0)
-    with pytest.raises(ParameterError, match="accel_noise_std_m_per_s2"):
-        EstimatorTuning(accel_noise_std_m_per_s2=-1.0)
-
-
 # --- against the plant -------------------------------------------------------------------------
 
 
-def plant_stream(clearance_m: float, rpm: float, duration_s: float, seed: int = 2):
-    """Segments, sample times, accelerations and truth of the plant, as the loop would give."""
-    p = song2025().replace(**{"bearing.clearance_m": clearance_m})
+def plant_stream(clearance_m: float, rpm: float, duration_s: float, seed: int = 2,
+                 noise_m_per_s2: float = 0.1, **changes):
+    """Segments, sample times, accelerations and truth of the plant, as the loop would give;
+    ``changes``: the plant's parameters that differ from the twin's (dotted names, __ for .).
+    """
+    p = song2025().replace(**{"bearing.clearance_m": clearance_m},
+                           **{k.replace("__", "."): v for k, v in changes.items()})
     drive = Drive.from_params(p, speed_rpm=rpm)
-    plant = Plant(p, drive, seed=seed, settle_s=SETTLE_S)
+    plant = Plant(p, drive, seed=seed, settle_s=SETTLE_S,
+                  accel_noise_rms_m_per_s2=noise_m_per_s2)
     _, phi0 = segment_table(drive, -SETTLE_S, int(round(SETTLE_S / DT)), DT, 0.0)
     t_ns, acc, truth = [], [], {}
     for s in plant.samples(duration_s):
@@ -215,10 +85,11 @@ def test_converges_to_the_plants_clearance_and_centre_distance(converged):
     est, outs, _, truth = converged
     e = est.last_estimate
     # from the 10 um prior to the plant's 20 um, with an honest band
-    assert abs(e.bearing_clearance_m - TRUE_C) < 1.5e-6
-    assert abs(e.bearing_clearance_m - TRUE_C) < 3.0 * e.bearing_clearance_std_m
-    assert e.bearing_clearance_std_m < 2e-6
+    assert abs(e.bearing_clearance_m - TRUE_C) < 0.5e-6
+    assert abs(e.bearing_clearance_m - TRUE_C) < 2.0 * e.bearing_clearance_std_m
+    assert e.bearing_clearance_std_m < 0.5e-6
     assert e.health == "ok"
+    assert 0.3 < e.nis < 1.6  # the NIS ratio of a consistent filter is about 1
     # the dynamic centre distance against the plant's truth over the last half second
     errs, stds = [], []
     for _, ests in outs:
@@ -228,8 +99,8 @@ def test_converges_to_the_plants_clearance_and_centre_distance(converged):
                 stds.append(x.center_distance_std_m)
     errs, stds = np.array(errs), np.array(stds)
     assert errs.size >= 0.45 / (K * DT)
-    assert np.sqrt(np.mean(errs ** 2)) < 1e-6
-    assert np.mean(np.abs(errs) < 3 * stds) > 0.9
+    assert np.sqrt(np.mean(errs ** 2)) < 0.1e-6
+    assert np.mean(np.abs(errs) < 2 * stds) > 0.85
     # the state stream: one state per cycle, at the cycle ends
     out, ests = outs[-1]
     assert [s.t_ns for s in out.states] == [x.t_ns for x in ests]
@@ -328,5 +199,69 @@ def test_reset_returns_to_the_prior(converged, model):
     est = copy.deepcopy(converged[0])
     est.reset()
     assert est.ukf.x[I_THETA] == 0.0
-    assert est.clearance_m == pytest.approx(song2025().estimator.clearance_prior_m)
+    assert est.clearance_m == pytest.approx(EstimatorTuning().clearance_prior_m)
     np.testing.assert_array_equal(est.ukf.P[:10, :10], est.initial_covariance()[:10, :10])
+
+
+# --- a plant that is not the twin's model --------------------------------------------------------
+
+
+def run_plant(model, c_true, rpm, duration_s, tuning=None, **plant):
+    segs, t_ns, acc, truth, torques = plant_stream(c_true, rpm, duration_s, **plant)
+    est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tuning)
+    ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
+    return est, ests, truth
+
+
+def score(ests, truth, c_true, t_from_s):
+    """Final clearance error, and the 2-sigma coverage of clearance and centre distance."""
+    late = [x for x in ests if x.t_ns >= t_from_s * 1e9]
+    c = np.array([x.bearing_clearance_m for x in late])
+    c_std = np.array([x.bearing_clearance_std_m for x in late])
+    pairs = np.array([(x.center_distance_m - truth[x.t_ns].center_distance_m,
+                       x.center_distance_std_m) for x in late if x.t_ns in truth])
+    for x in ests:  # never a NaN, whatever the health
+        assert np.isfinite([x.bearing_clearance_m, x.bearing_clearance_std_m, x.nis,
+                            x.center_distance_m, x.center_distance_std_m]).all()
+    return {"c_err": abs(c[-1] - c_true), "c_std": c_std[-1],
+            "c_cov": float(np.mean(np.abs(c - c_true) <= 2 * c_std)),
+            "l_rms": float(np.sqrt(np.mean(pairs[:, 0] ** 2))),
+            "l_cov": float(np.mean(np.abs(pairs[:, 0]) <= 2 * pairs[:, 1])),
+            "health": {x.health for x in late}}
+
+
+def test_bearing_stiffer_than_the_catalogue_is_identified(model):
+    """K_b 20 % below the twin's: issue 11 measured the clearance 45 um off (62 um for 17),
+    +/-0.6 um. The augmented filter estimates K_b and the clearance apart (the torque
+    fluctuation varies the bearing load) and its band covers the truth."""
+    c_true = 17e-6
+    kb = song2025().bearing.hertz_constant_N_per_m1p5
+    est, ests, truth = run_plant(model, c_true, 3500.0, 1.5,
+                                 bearing__hertz_constant_N_per_m1p5=0.8 * kb)
+    s = score(ests, truth, c_true, 1.0)
+    print("K_b x0.8:", s)
+    assert s["c_err"] < 1e-6 and s["c_cov"] >= 0.9
+    assert s["l_rms"] < 0.1e-6 and s["l_cov"] >= 0.8
+    kb_hat, kb_std = est.parameter_estimates()["hertz_constant"]
+    assert abs(kb_hat / (0.8 * kb) - 1.0) < max(0.03, 3 * kb_std / kb_hat)
+    assert ests[-1].hertz_constant_N_per_m1p5 == pytest.approx(kb_hat, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def noise_cases(model):
+    return {n: run_plant(model, 17e-6, 3500.0, 1.5, noise_m_per_s2=n) for n in (0.1, 1.0)}
+
+
+def test_noisier_sensor_than_assumed_keeps_coverage(noise_cases):
+    """The filter assumes 0.2 m/s^2; the sensor is 1.0. The noise is estimated from the
+    residual no state explains, and with every sample in the update the clearance at 1.0
+    stays close to what it is at 0.1."""
+    s = {}
+    for n, (est, ests, truth) in noise_cases.items():
+        assert est.noise_std_m_per_s2 == pytest.approx(np.full(4, n), rel=0.15)
+        s[n] = score(ests, truth, 17e-6, 1.0)
+        print(f"noise {n}:", s[n])
+        assert s[n]["c_cov"] >= 0.9 and s[n]["l_cov"] >= 0.85
+    assert s[1.0]["c_err"] < 0.5e-6
+    assert s[1.0]["c_std"] < 3.0 * s[0.1]["c_std"]
+    assert s[1.0]["l_rms"] < 0.1e-6

@@ -1,0 +1,94 @@
+"""The update's arithmetic: the stacked measurement on the points' span, the sensor noise
+from what no state explains, and Schmidt's consider update (pure functions, for
+``twin.estimator``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+
+from .estimator_tuning import EstimatorTuning
+
+NOISE_RATIO_CAP = 9.0
+"""Largest per-cycle noise-variance ratio the R estimate takes in: a burst of outliers must
+not blind the filter for seconds."""
+
+
+def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A whitened stacked measurement (R = I) reduced to the span of the sigma points'
+    predictions, without losing information about the state.
+
+    ``hw`` (N, m): every point's predicted measurement; ``zw`` (m,): the measurement; ``wm``:
+    the mean weights. With Q (m, r) an orthonormal basis of the deviations hw - mean (r = N, or
+    m when m <= N), the UKF update on (Q^T z, rows hw Q, R = I_r) gives the same gain, mean
+    and covariance as the update on all m values: S^-1 = (I - QQ^T) + Q (A + I)^-1 Q^T, and
+    the cross-covariance has no part outside Q. Returns (Q^T z, hw Q, the residual outside
+    the span); its squared norm is the rest of the stacked NIS, with m - r degrees of freedom.
+    """
+    m = zw.size
+    zbar = wm @ hw
+    if m > hw.shape[0]:
+        basis, _ = np.linalg.qr((hw - zbar).T)
+    else:
+        basis = np.eye(m)
+    e = zw - zbar
+    e_par = e @ basis
+    return zw @ basis, hw @ basis, e - basis @ e_par
+
+
+def adapt_noise_variance(noise_var: np.ndarray, e_perp: np.ndarray, ok: np.ndarray,
+                         mask: np.ndarray, span_share: float, rate: float,
+                         floor_var: float) -> None:
+    """Update the per-channel noise variances in place from the whitened residual outside the
+    span (``project_on_span``): its mean square per degree of freedom is 1 when R is right.
+
+    ``ok`` (k, channels) says which samples were used, ``mask`` is its ravel, ``span_share``
+    r / m the share of the degrees of freedom the span took. Each channel's ratio is capped at
+    ``NOISE_RATIO_CAP`` and enters an exponential mean with weight ``rate``.
+    """
+    if span_share >= 0.5:
+        return  # too few samples outside the span to say anything
+    n_ch = noise_var.size
+    ch = np.broadcast_to(np.arange(n_ch), ok.shape).ravel()[mask]
+    sq = np.bincount(ch, weights=e_perp * e_perp, minlength=n_ch)
+    n = np.bincount(ch, minlength=n_ch) * (1.0 - span_share)
+    has = n >= 4
+    ratio = np.minimum(sq[has] / n[has], NOISE_RATIO_CAP)
+    noise_var[has] *= (1.0 - rate) + rate * ratio
+    np.maximum(noise_var, floor_var, out=noise_var)
+
+
+def consider_update(x_prior: np.ndarray, p_prior: np.ndarray, k: np.ndarray, s: np.ndarray,
+                    y: np.ndarray, consider: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Schmidt's consider update from an optimal update's gain ``k``, innovation covariance
+    ``s`` and innovation ``y``: the rows of the consider states in the gain are zero (their
+    mean and variance stay the prior's), the others keep the optimal gain, and the covariance
+    is that of this suboptimal gain G: P - G S K^T - K S G^T + G S G^T."""
+    g = k.copy()
+    g[consider] = 0.0
+    gsk = g @ s @ k.T
+    return x_prior + g @ y, p_prior - gsk - gsk.T + g @ s @ g.T
+
+
+def process_noise(tu: EstimatorTuning, dim_x: int, walks: dict[int, float], dt: float,
+                  speed_rad_s: float) -> np.ndarray:
+    """Q over one cycle of ``dt``: white unmodelled force per unit mass on each coordinate
+    (scaled state units; growing as (speed / reference)^exponent above the reference speed),
+    the random walk of ln c, and ``walks`` {state index: walk per sqrt(s)} of the
+    parameters."""
+    rpm = abs(speed_rad_s) * 30.0 / math.pi
+    f = max(1.0, rpm / tu.process_reference_rpm) ** tu.process_speed_exponent
+    q = np.zeros((dim_x, dim_x))
+    block = Q_discrete_white_noise(2, dt=dt, var=(tu.process_accel_std_m_per_s2 * f) ** 2)
+    sp, sv = tu.position_scale_m, tu.velocity_scale_m_per_s
+    block = block / np.array([[sp * sp, sp * sv], [sp * sv, sv * sv]])
+    for i in range(5):
+        q[i, i], q[i, i + 5] = block[0, 0], block[0, 1]
+        q[i + 5, i], q[i + 5, i + 5] = block[1, 0], block[1, 1]
+    q[10, 10] = tu.clearance_walk_per_sqrt_s ** 2 * dt
+    for i, walk in walks.items():
+        q[i, i] = walk ** 2 * dt
+    return q
