@@ -67,9 +67,9 @@ class EstimatorTuning:
     with the plant equal to the model, the twin's coarser steps (50 / 12.5 us against the
     plant's 5 us) move the clearance estimate by up to about 0.3 um at 3500 rpm, a bias the
     noise-only posterior does not know of (bench/bench_estimator.py)."""
-    center_distance_model_std_m: float = 0.02e-6
-    """The same for the centre distance (its error RMS is 0.02-0.05 um with the plant equal to
-    the model)."""
+    center_distance_model_std_m: float = 0.04e-6
+    """The same for the centre distance: with the plant equal to the model its error is a
+    slowly varying 0.02-0.06 um (1000 and 3500 rpm), against a noise-only std of 0.03 um."""
     hertz_constant: str = "estimate"
     hertz_constant_ln_std: float = 0.4
     """Prior std of ln(K_b / K_b nominal): about -33 / +50 %."""
