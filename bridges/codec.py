@@ -95,6 +95,8 @@ class CodecError(ValueError):
 # --------------------------------------------------------------------------- field specs
 
 _UNIT_SUFFIXES = (
+    ("_N_per_m1p5", "N/m^1.5"),
+    ("_m_per_s2", "m/s^2"),
     ("_N_per_m", "N/m"),
     ("_Nm", "N m"),
     ("_rpm", "rpm"),

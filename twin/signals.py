@@ -114,9 +114,11 @@ class Estimate:
     hertz_constant_N_per_m1p5: float | None = None
     """Estimated Hertz constant K_b of the driving bearing (when the filter estimates it)."""
     hertz_constant_std_N_per_m1p5: float | None = None
+    """Its one-sigma uncertainty."""
     support_stiffness_N_per_m: float | None = None
     """Estimated stiffness of the driven gear's support, x (y scales with it)."""
     support_stiffness_std_N_per_m: float | None = None
+    """Its one-sigma uncertainty."""
     accel_noise_std_m_per_s2: float | None = None
     """The sensor noise std the filter estimates (rms over the channels)."""
 
