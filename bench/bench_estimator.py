@@ -6,7 +6,9 @@ otherwise) starts from the prior clearance at the static equilibrium under the f
 Printed per scenario: clearance error after 2 s, 2-sigma coverage of the truth afterwards,
 RMS error of the dynamic centre distance against the plant's truth with the mean reported std
 and the fraction of |error| < 2 std, health flags, and the real-time factor (data time over the
-wall time of the estimator's work plus a logging stand-in, measured in the same run).
+wall time of the estimator's work plus a logging stand-in, measured in the same run), the
+cost of one predict/update cycle, the estimated parameters (factor on the twin's nominal value
+and relative std), and the fixed yardstick (bench/yardstick.py) before and after the runs.
 
     python bench/bench_estimator.py            # the full list (several minutes)
     python bench/bench_estimator.py --quick    # two short scenarios
@@ -22,6 +24,7 @@ import sys
 import time
 
 import numpy as np
+from yardstick import yardstick_line
 
 from twin.drives import Drive
 from twin.estimator import PARAMETER_COLUMNS, VirtualSensor
@@ -275,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="the plant differs from the twin (issue 11's cases) instead")
     ap.add_argument("--speeds", action="store_true",
                     help="plant == model from 300 to 6000 rpm, run-up, load steps, light load")
-    ap.add_argument("--only", default="", help="run scenarios whose name contains this")
+    ap.add_argument("--only", default="",
+                    help="run scenarios whose name contains this (comma: any of these)")
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override an EstimatorTuning field (repeatable)")
     ap.add_argument("--duration", type=float, default=0.0, help="override the durations, s")
@@ -283,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop", action="store_true",
                     help="also time the whole live loop (twin.loop) at 3500 rpm")
     args = ap.parse_args(argv)
+    print(yardstick_line(), flush=True)
     changes = {}
     for item in args.set:
         k, v = item.split("=", 1)
@@ -300,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         chosen = scenarios(args.quick)
     for sc in chosen:
-        if args.only and args.only not in sc.name:
+        if args.only and not any(o in sc.name for o in args.only.split(",")):
             continue
         if args.duration:
             sc.duration_s = args.duration
@@ -327,6 +332,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['sink_samples']} samples to the JSON sink; final clearance "
               f"{r['clearance_um']:.2f}+-{r['clearance_std_um']:.2f} um, {r['health']}",
               flush=True)
+    print(yardstick_line(), flush=True)
     ok = [math.isfinite(r["realtime_factor"]) for r in results]
     return 0 if all(ok) else 1
 
