@@ -321,11 +321,10 @@ class SystemParams:
 
     @classmethod
     def from_dict(cls, data: dict) -> SystemParams:
-        """From ``to_dict``'s layout. Files written before the filter's settings moved out
-        (twin/estimator_tuning.py) may still hold an ``estimator`` group: it describes no
-        physics and is ignored."""
         kinds = {"gears": GearPair, "bearing": BallBearing, "driven_support": LinearSupport,
                  "loads": Loads, "solver": Solver}
+        # an "estimator" group of older files (the UKF tuning, now twin/estimator_tuning.py)
+        # describes no physics: it is not read
         kwargs: dict[str, object] = {"name": data.get("name", "custom")}
         for key, kind in kinds.items():
             if key in data:

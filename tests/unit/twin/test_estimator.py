@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+
 from twin.drives import Drive
 from twin.estimator import I_THETA, VirtualSensor
 from twin.estimator_tuning import EstimatorTuning
