@@ -266,3 +266,24 @@ def test_noisier_sensor_than_assumed_keeps_coverage(noise_cases):
     assert s[1.0]["c_err"] < 0.5e-6
     assert s[1.0]["c_std"] < 3.0 * s[0.1]["c_std"]
     assert s[1.0]["l_rms"] < 0.1e-6
+
+
+def test_reinflation_covers_the_clearance_and_the_parameters(converged):
+    """A recovery widens every state, the clearance and the parameters too (capped at their
+    priors), so that the published sigma says the estimate is no longer trusted."""
+    est = copy.deepcopy(converged[0])
+    before = np.diag(est.ukf.P).copy()
+    c_std = est.last_estimate.bearing_clearance_std_m
+    est._recover()
+    after = np.diag(est.ukf.P)
+    prior = est.prior_std() ** 2
+    inflation = est.tuning.recovery_inflation
+    np.testing.assert_allclose(after[:I_THETA], before[:I_THETA] * inflation, rtol=1e-9)
+    expect = np.minimum(before[I_THETA:] * inflation, np.maximum(prior[I_THETA:],
+                                                                 before[I_THETA:]))
+    np.testing.assert_allclose(after[I_THETA:], expect, rtol=1e-9)
+    assert np.all(after[I_THETA:] > before[I_THETA:])
+    assert est.health() == "recovering"
+    est._derived(np.array(est.model.constant_segment(1e-4)), 0)
+    assert est.last_estimate.bearing_clearance_std_m > 3 * c_std
+    assert np.isfinite(est.last_estimate.nis)
