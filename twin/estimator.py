@@ -331,7 +331,9 @@ class VirtualSensor:
         cnt.samples_used += m
         self._adapt_noise(e_perp, ok, mask, dof / m)
         finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
-        if not finite or ratio > tu.nis_gate_ratio:
+        # while recovering the state is known to be far off: a gate would keep it there
+        gate = tu.nis_gate_ratio * (tu.recovery_gate_factor if self._recovering_left else 1.0)
+        if not finite or ratio > gate:
             # an outlier (or a filter gone astray): undo the update, keep the prior
             ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
             cnt.rejected_updates += 1

@@ -122,6 +122,10 @@ class EstimatorTuning:
     """Factor on the covariance of the coordinates, the clearance and the parameters when
     recovering (the parameters' variances capped at their priors)."""
     recovery_updates: int = 100
+    recovery_gate_factor: float = 25.0
+    """Factor on ``nis_gate_ratio`` while recovering: the re-inflated filter must let the data
+    in to find its way back (with the usual gate a support 20 % softer than the twin's kept
+    rejecting 90 % of the updates and never left ``recovering``)."""
     accel_limit_m_per_s2: float = 2e4
 
     def __post_init__(self) -> None:
@@ -157,6 +161,7 @@ class EstimatorTuning:
                      "process_accel_std_m_per_s2", "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
                      "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
+                     "recovery_gate_factor",
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
             _check(name, getattr(self, name), 0.0)
 
