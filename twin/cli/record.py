@@ -43,6 +43,7 @@ import numpy as np
 
 from twin import __version__
 from twin.drives import Drive
+from twin.limits import MAX_SPEED_RPM
 from twin.model import A_ALPHA, A_BETA, A_L, ACOEF, BCOEF
 from twin.params import load_parameters
 from twin.plant import Plant
@@ -121,7 +122,8 @@ def add_parser(sub) -> None:
                    help="constant speed, linear run-up over 10-90 %% of the drive, or load "
                         "steps (+100 N m at 1/3, -150 N m at 2/3)")
     p.add_argument("--speed-rpm", type=speed_rpm_type, required=True,
-                   help="driving gear speed (the start speed of a run-up), (0, 20000]")
+                   help="driving gear speed (the start speed of a run-up), "
+                        f"(0, {MAX_SPEED_RPM:g}]")
     p.add_argument("--to-speed-rpm", type=speed_rpm_type, default=None,
                    help="end speed of a run-up (required for --profile runup)")
     p.add_argument("--duration-s", type=positive_float, required=True,
@@ -299,9 +301,9 @@ def run(args: argparse.Namespace) -> int:
 
     logger = None
     if args.rrd:
-        from bridges.rerun_log import RerunLogger
+        from bridges.rerun_log import RerunLogger, record_blueprint
 
-        logger = RerunLogger(rrd_path=args.rrd,
+        logger = RerunLogger(rrd_path=args.rrd, blueprint=record_blueprint(),
                              recording_id=f"twin-record-{args.profile}-{args.seed}")
     install_signal_handlers()
     counts: dict[str, int] = {}
@@ -337,6 +339,10 @@ def run(args: argparse.Namespace) -> int:
         uninstall_signal_handlers()  # in-process callers get their own handlers back
         if logger is not None:
             logger.close()
+    if args.rrd:
+        from bridges.rerun_log import optimize_rrd
+
+        optimize_rrd(args.rrd)  # merge the batches' small chunks (rerun rrd stats)
     size = os.path.getsize(args.out)
     parts = ", ".join(f"{n} {k}" for k, n in counts.items())
     print(f"twin record: wrote {args.out} ({size} bytes): {args.profile}, "
