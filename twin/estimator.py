@@ -79,6 +79,10 @@ I_THETA = N_STATE
 LN_MIN, LN_MAX = -10.0, 4.0
 """Bounds of the logarithms seen by the model: a sigma point far out in the tail must not
 hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
+PARAMETER_LN_BOUND = 1.5
+"""Bound of ln(value / nominal) seen by the model (a factor 0.22-4.5): a sigma point in the
+tail must not hand the stepper a bearing or support so far off that its contact cuts take
+thousands of steps a segment."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta)."""
@@ -196,7 +200,7 @@ class VirtualSensor:
         """The model's packed constants of every point (rows), with its parameter factors."""
         ps = np.repeat(self.model.P[None, :], sigmas.shape[0], axis=0)
         for name, i in self.parameter_index.items():
-            f = np.exp(np.clip(sigmas[:, i], LN_MIN, LN_MAX))
+            f = np.exp(np.clip(sigmas[:, i], -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
             for col in PARAMETER_COLUMNS[name]:
                 ps[:, col] *= f
         return ps
@@ -409,8 +413,8 @@ class VirtualSensor:
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         out = {}
         for name, i in self.parameter_index.items():
-            v = self.model.P[PARAMETER_COLUMNS[name][0]] * np.exp(np.clip(pts[:, i], LN_MIN,
-                                                                          LN_MAX))
+            v = self.model.P[PARAMETER_COLUMNS[name][0]] * np.exp(
+                np.clip(pts[:, i], -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
             mean = float(ukf.Wm @ v)
             out[name] = (mean, float(np.sqrt(max(ukf.Wc @ (v - mean) ** 2, 0.0))))
         return out
