@@ -81,7 +81,7 @@ def replay_task(path: str, options: dict) -> dict:
     for name, flag in _PASSED_OPTIONS:
         if options.get(name) is not None:
             argv += [flag, str(options[name])]
-    args = build_parser().parse_args(argv)
+    args = build_parser(only="replay").parse_args(argv)
     args.file = path
     args.progress = False
     collector = EstimateCollector()
@@ -187,7 +187,7 @@ def run_batch(args: argparse.Namespace) -> int:
     _refuse_file_outputs(args)
     paths = [str(p) for p in args.files]
     for p in paths:
-        if not os.path.isfile(p):
+        if not (os.path.isfile(p) or os.path.isdir(p)):  # a directory: a split log's pieces
             raise CliError(f"no such recording: {p}")
     if args.jobs is not None and not 1 <= args.jobs <= 256:
         raise CliError(f"--jobs must be in [1, 256], got {args.jobs}")

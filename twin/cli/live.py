@@ -11,14 +11,16 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from twin import __version__
-from twin.loop import LoopConfig, LoopSummary, Sink, TwinLoop
+from twin.loop import STALE, WAITING, LoopConfig, LoopSummary, Sink, TwinLoop
 from twin.params import SystemParams, load_parameters
 from twin.signals import Status
 
 from . import CliError
-from .common import add_parameters_arg, positive_float
+from .common import OPTIONS, add_parameters_arg, positive_float
+from .zenoh_links import LinkReporter, listening_endpoints
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``twin run`` listens and ``twin plant`` connects when told nothing (loopback)."""
@@ -32,8 +34,9 @@ def add_zenoh_args(p: argparse.ArgumentParser, role: str) -> None:
     p.add_argument("--prefix", default="gearbox/demo",
                    help="Zenoh key prefix (default gearbox/demo)")
     p.add_argument("--zenoh-config", metavar="FILE",
-                   help="Zenoh config file (JSON5): routers, TLS, authentication; replaces "
-                        "the isolated loopback default")
+                   help="Zenoh config file (JSON5): routers, TLS, authentication, access "
+                        "control (examples in docs/zenoh/); replaces the isolated loopback "
+                        "default")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="connect to this Zenoh endpoint (repeatable)"
                         + (f"; default {DEFAULT_ENDPOINT} unless --listen is given"
@@ -65,12 +68,27 @@ def zenoh_config(args: argparse.Namespace, role: str):
 
 
 def open_session(config):
+    """Open the session, with Zenoh's log turned on first (once per process) so that refused
+    connections can be explained (:mod:`bridges.zenoh_log`) and ``RUST_LOG`` works."""
     import zenoh
 
+    from bridges import zenoh_log
+
+    zenoh_log.start(capture=OPTIONS.capture_zenoh_log, verbose=OPTIONS.verbose)
     try:
         return zenoh.open(config)
     except Exception as exc:  # e.g. the listen port is taken
         raise CliError(f"cannot open the Zenoh session: {exc}") from None
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
 
 
 def add_loop_args(p: argparse.ArgumentParser) -> None:
@@ -79,6 +97,17 @@ def add_loop_args(p: argparse.ArgumentParser) -> None:
                    help="ukf: the virtual sensor (default); none: the model alone, open loop")
     p.add_argument("--mcap", metavar="FILE.mcap", help="log inputs and outputs to MCAP")
     p.add_argument("--rrd", metavar="FILE.rrd", help="log to a Rerun file")
+    g = p.add_argument_group(
+        "long runs", "split the --mcap and --rrd logs into complete files named "
+                     "STEM_ASSET_YYYYmmddTHHMMSSZ_INDEX.EXT (ASSET: the last part of --prefix)")
+    g.add_argument("--split-s", type=positive_float, metavar="S",
+                   help="start a new piece every S seconds of data time")
+    g.add_argument("--split-mb", type=positive_float, metavar="MB",
+                   help="start a new piece once one holds MB megabytes")
+    g.add_argument("--keep-files", type=_positive_int, metavar="N",
+                   help="keep only the newest N pieces of each log (needs a split)")
+    g.add_argument("--keep-hours", type=positive_float, metavar="H",
+                   help="remove pieces finished more than H hours ago (needs a split)")
     p.add_argument("--hold-timeout-s", type=positive_float, default=0.5,
                    help="input silence (wall s) after which a block not yet covered by "
                         "speed/torque samples holds the last values (default 0.5)")
@@ -127,19 +156,30 @@ def warm_up(tracker, params: SystemParams) -> None:
 
 
 def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
-               serve_port: int | None = None) -> list[Sink]:
-    """MCAP and Rerun sinks asked for on the command line (closed by :func:`close_sinks`)."""
+               serve_port: int | None = None, shed: bool = False) -> list[Sink]:
+    """MCAP and Rerun sinks asked for on the command line (closed by :func:`close_sinks`);
+    ``shed``: a live twin's sinks shed load when their writers fall behind (counted)."""
+    from bridges.pieces import Retention, SplitPolicy
     from bridges.sinks import McapSink, RerunSink
 
+    split = SplitPolicy(getattr(args, "split_s", None), getattr(args, "split_mb", None))
+    keep = (getattr(args, "keep_files", None), getattr(args, "keep_hours", None))
+    retention = Retention(*keep) if any(k is not None for k in keep) else None
+    if retention is not None and not split.enabled:
+        raise CliError("--keep-files/--keep-hours need --split-s or --split-mb")
+    pieces = {"split": split, "retention": retention, "asset": getattr(args, "prefix", None),
+              "shed": shed}
     sinks: list[Sink] = []
     try:
         if getattr(args, "mcap", None):
             meta = {"command": command, "version": __version__,
                     "estimator": args.estimator, "parameter_set": params.name}
             sinks.append(McapSink(args.mcap, metadata=meta,
-                                  attachments={"twin_parameters.json": params.to_json()}))
+                                  attachments={"twin_parameters.json": params.to_json()},
+                                  **pieces))
         if getattr(args, "rrd", None) or serve_port is not None:
-            rerun = RerunSink(rrd_path=getattr(args, "rrd", None), serve_grpc_port=serve_port)
+            rerun = RerunSink(rrd_path=getattr(args, "rrd", None), serve_grpc_port=serve_port,
+                              **pieces)
             # the views first: close_sinks stops them before the Rerun sink closes the logger
             sinks.append(live_views(rerun.logger, params, args.estimator))
             sinks.append(rerun)
@@ -147,6 +187,30 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
         close_sinks(sinks)
         raise CliError(f"cannot open an output file: {exc}") from None
     return sinks
+
+
+def sinks_report(sinks: list) -> dict:
+    """What each sink wrote and shed, by reason, for the summaries (``--json``)."""
+    out: dict = {}
+    for s in sinks:
+        name = {"McapSink": "mcap", "RerunSink": "rerun", "ZenohSink": "zenoh"}.get(
+            type(s).__name__, type(s).__name__)
+        entry: dict = {"dropped_by_reason": dict(getattr(s, "dropped_by_reason", {}))}
+        skipped = getattr(s, "skipped", None)
+        if skipped is not None:
+            entry["skipped_by_reason"] = dict(skipped.by_reason)
+        if hasattr(s, "paths"):
+            entry["files"] = list(s.paths)
+        out[name] = entry
+    return out
+
+
+def warn_shed(label: str, sinks: list) -> None:
+    """One stderr line per sink that shed anything (the counts are in the JSON summary)."""
+    for name, entry in sinks_report(sinks).items():
+        if entry["dropped_by_reason"]:
+            print(f"{label}: warning: the {name} sink shed samples "
+                  f"{entry['dropped_by_reason']} (it could not keep up)", file=sys.stderr)
 
 
 def live_views(logger, params: SystemParams, estimator: str):
@@ -172,7 +236,8 @@ def close_sinks(sinks: list) -> None:
             print(f"warning: closing {type(s).__name__} failed: {exc}", file=sys.stderr)
     for s in sinks:
         path = getattr(s, "rrd_path", None)
-        if path and type(s).__name__ == "RerunSink":
+        # a split log's pieces are compacted by the sink itself, one by one as they finish
+        if path and type(s).__name__ == "RerunSink" and not getattr(s, "split", False):
             from bridges.rerun_log import optimize_rrd
 
             if not optimize_rrd(path):
@@ -181,22 +246,34 @@ def close_sinks(sinks: list) -> None:
 
 
 def setup_logging(verbose: bool) -> None:
-    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
-                        format="%(name)s: %(message)s", stream=sys.stderr)
+    level = logging.INFO if verbose or OPTIONS.verbose else (
+        logging.ERROR if OPTIONS.quiet else logging.WARNING)
+    logging.basicConfig(level=level, format="%(name)s: %(message)s", stream=sys.stderr)
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM so the loop ends cleanly (files finished, tokens undeclared)."""
+    """Set by SIGINT/SIGTERM so the loop ends cleanly (files finished, tokens undeclared);
+    :attr:`exit_status` is then 128 + the signal (130 for SIGINT)."""
 
     def __init__(self) -> None:
         self.event = threading.Event()
+        self.signum: int | None = None
         self._old: dict[int, object] = {}
+
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        self.signum = signum
+        self.event.set()
 
     def install(self) -> StopFlag:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, lambda *_: self.event.set())
+                self._old[sig] = signal.signal(sig, self._on_signal)
         return self
+
+    @property
+    def exit_status(self) -> int | None:
+        """128 + the signal that stopped us, or None if none did."""
+        return None if self.signum is None else 128 + int(self.signum)
 
     def restore(self) -> None:
         for sig, old in self._old.items():
@@ -231,7 +308,7 @@ class StatusLine:
     def __init__(self, label: str, enabled: bool | None = None, every_s: float = 1.0) -> None:
         self.label = label
         self.tty = sys.stderr.isatty()
-        self.enabled = self.tty if enabled is None else enabled
+        self.enabled = (self.tty if enabled is None else enabled) and not OPTIONS.quiet
         self.every_s = every_s
         self._last = -math.inf
         self._width = 0
@@ -257,12 +334,65 @@ class StatusLine:
 # --------------------------------------------------------------------------- live loop
 
 
+class PlantPresence:
+    """A source passed through, noting the plant's liveliness: whether one was ever seen and
+    since when it has been gone with nothing more arriving (for ``--exit-when-plant-leaves``,
+    which must also fire for a plant that left before sending any accelerometer block)."""
+
+    def __init__(self, source) -> None:
+        self.source = source
+        self.seen = False
+        self.gone_since: float | None = None
+
+    def poll(self, max_items: int) -> list[object]:
+        from twin.loop import SourceEvent
+
+        items = self.source.poll(max_items)
+        now = time.monotonic()
+        for item in items:
+            if isinstance(item, SourceEvent):
+                if item.kind == "join":
+                    self.seen, self.gone_since = True, None
+                elif item.kind == "leave":
+                    self.gone_since = now
+            else:
+                self.seen = True
+                if self.gone_since is not None:  # data still draining after the leave
+                    self.gone_since = now
+        return items
+
+    @property
+    def exhausted(self) -> bool:
+        return self.source.exhausted
+
+    def left(self, loop: TwinLoop, quiet_s: float = 0.5) -> bool:
+        """The plant was seen, has left, and its data is done: the loop has finished it
+        (stale_input) or never had enough to run and nothing came for ``quiet_s``."""
+        if not (self.seen and loop.plant_left and self.gone_since is not None):
+            return False
+        if loop.state == STALE:
+            return True
+        return loop.state == WAITING and time.monotonic() - self.gone_since >= quiet_s
+
+
+@dataclass(frozen=True)
+class LiveSession:
+    """What a live command learns once its session is open (passed to ``ready``)."""
+
+    zid: str
+    listen: list[str]
+    connect: list[str]
+
+
 def run_live(args: argparse.Namespace, *, label: str = "twin run",
-             ready: Callable[[str], None] | None = None,
+             ready: Callable[[LiveSession], None] | None = None,
              status_line: StatusLine | None = None,
-             extra_stop: Callable[[TwinLoop], bool] | None = None
+             extra_stop: Callable[[TwinLoop], bool] | None = None,
+             stop: StopFlag | None = None,
              ) -> tuple[LoopSummary, TwinLoop]:
-    """The live twin until stopped; shared with ``twin demo``."""
+    """The live twin until stopped; shared with ``twin demo``. ``stop`` (installed here)
+    tells the caller afterwards whether a signal ended it."""
+    from bridges import zenoh_io as bz
     from bridges.sinks import ZenohSink
     from bridges.sources import ZenohSource
 
@@ -271,35 +401,35 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     warm_up(tracker, params)
     config = zenoh_config(args, "twin")
     session = open_session(config)
-    stop = StopFlag().install()
+    stop = (stop or StopFlag()).install()
     sinks: list = []
     source = None
     try:
-        sinks = file_sinks(args, params, label, getattr(args, "rerun_serve", None))
+        sinks = file_sinks(args, params, label, getattr(args, "rerun_serve", None), shed=True)
         zsink = ZenohSink(session, args.prefix, state_rate_hz=args.state_rate_hz)
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)
+        presence = PlantPresence(source)
         cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s)
         loop = TwinLoop(tracker, sinks, cfg)
         line = status_line or StatusLine(label, args.status_line)
+        links = LinkReporter(label, session, config)
         t_end = None if args.duration_s is None else time.monotonic() + args.duration_s
-        seen_plant = [False]
 
         def should_stop() -> bool:
+            links()
             if stop() or (extra_stop is not None and extra_stop(loop)):
                 return True
             if t_end is not None and time.monotonic() >= t_end:
                 return True
-            if args.exit_when_plant_leaves:
-                if loop.accepted:
-                    seen_plant[0] = True
-                return seen_plant[0] and loop.plant_left and loop.state == "stale_input"
-            return False
+            return bool(args.exit_when_plant_leaves and presence.left(loop))
 
         if ready is not None:
-            ready(session.zid().__str__())
-        summary = loop.run(source, should_stop=should_stop, stop_when_exhausted=False,
+            ready(LiveSession(str(session.zid()), listening_endpoints(config),
+                              bz.config_endpoints(config, "connect")))
+        summary = loop.run(presence, should_stop=should_stop, stop_when_exhausted=False,
                            on_status=lambda st: line(st, loop))
+        links(final=True)
         if zsink.dropped:
             print(f"{label}: warning: {zsink.dropped} outputs dropped on Zenoh (a reader "
                   "stalled)", file=sys.stderr)
@@ -308,5 +438,6 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         if source is not None:
             source.close()
         close_sinks(sinks)
+        warn_shed(label, [s for s in sinks if type(s).__name__ != "ZenohSink"])
         stop.restore()
         session.close()
