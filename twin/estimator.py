@@ -41,13 +41,14 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import MerweScaledSigmaPoints
 
 from .estimator_health import Health, NisMonitor
-from .estimator_kernels import outputs_of_points, propagate_points
+from .estimator_kernels import outputs_of_points
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .model import (
     A_ALPHA, A_B, A_EPS, A_F, A_L, CM, KB, KXG, KYG, N_AUX, N_STATE, NSEG, SEG_H, SEG_PHI0,
     SEG_TIN0, SEG_TIN1, SEG_TL0, SEG_TL1, SEG_W0, SEG_W1, Model, build_model,
 )
+from .parallel_kernels import propagate_points  # the points on both cores
 from .params import SystemParams
 from .signals import Estimate
 from .simulation import static_equilibrium
