@@ -4,10 +4,11 @@
 The points are independent, so they split over threads; the compiled parts release the GIL
 (``nogil``). Two schemes, chosen by ``configure(scheme=...)``:
 
-- ``"threads"`` (default): a persistent worker thread and the caller each advance a share of
-  the points; the reference trajectory of the defect correction (coarse and fine, about five
-  points' work) runs in the first share, so that it overlaps with the points instead of
-  preceding them, and its correction is added once both shares are done.
+- ``"threads"`` (default): persistent worker threads and the caller claim tasks one at a
+  time: the reference trajectory of the defect correction (coarse and fine, about five
+  points' work) first, so that it overlaps with the points instead of preceding them, then
+  chunks of points; its correction is added once all are done. Claiming instead of fixed
+  halves keeps a busy machine (a worker scheduled late) from making the caller wait.
 - ``"prange"``: numba's ``prange`` over the points (``parallel=True``), after the reference.
 
 ``configure(threads=1)`` (or ``TWIN_KERNEL_THREADS=1`` in the environment) is the serial kernel
@@ -18,6 +19,7 @@ the serial ones (``tests/unit/twin/test_parallel_kernels.py``).
 
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -32,11 +34,9 @@ from .model import N_AUX, N_STATE
 
 __all__ = ["propagate_points", "configure", "threads", "scheme"]
 
-REFERENCE_POINTS = 5.0
-"""The reference's cost in points (two coarse and one fine pass at a quarter of the step):
-the share of the points the reference's thread takes is smaller by this many."""
 MIN_POINTS_PER_THREAD = 2
-"""Below this many points a thread's hand-over costs more than it saves: serial."""
+"""Below this many points a thread's hand-over costs more than it saves: serial; also the
+smallest chunk of points a thread claims at once."""
 
 
 def _default_threads() -> int:
@@ -133,16 +133,6 @@ def _advance_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _share(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc, lo, hi,
-           y_ref, P_ref, clearance_ref, ref_step, d_acc, d_end, with_reference):
-    """One thread's work: the reference (when asked), then points ``lo:hi``."""
-    if with_reference:
-        _reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
-                              ref_step, d_acc, d_end)
-    _advance_points(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc, lo, hi)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def _apply_correction(ys: np.ndarray, acc: np.ndarray, d_acc: np.ndarray,
                       d_end: np.ndarray) -> None:
     for n in range(ys.shape[0]):
@@ -176,16 +166,43 @@ def _propagate_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref,
 
 # -- the entry point ---------------------------------------------------------------------------
 
-def split_points(n_pts: int, n_threads: int, with_reference: bool) -> list[int]:
-    """Bounds of the threads' shares of ``n_pts`` points; the first share, which also runs
-    the reference when there is one, is smaller by ``REFERENCE_POINTS``."""
-    extra = REFERENCE_POINTS if with_reference else 0.0
-    per = (n_pts + extra) / n_threads
-    bounds = [0]
-    for t in range(1, n_threads):
-        bounds.append(min(n_pts, max(bounds[-1], int(round(per * t - extra)))))
-    bounds.append(n_pts)
-    return bounds
+class _Call:
+    """One propagation's tasks (the reference, then chunks of points), claimed one at a time
+    by whichever thread is free: a worker that starts late (a busy machine) takes less, and
+    the caller never waits for a thread that has not begun. ``next()`` on an
+    ``itertools.count`` is atomic under the GIL; the compiled work runs without it."""
+
+    def __init__(self, args: tuple, bounds: list[int], with_ref: bool, d_acc, d_end) -> None:
+        self.args, self.d_acc, self.d_end = args, d_acc, d_end
+        self.tasks = ([(0, 0, True)] if with_ref else []) + [
+            (bounds[i], bounds[i + 1], False) for i in range(len(bounds) - 1)]
+        self._claim = itertools.count()
+        self._done = itertools.count(1)
+        self.finished = threading.Event()
+        self.error: BaseException | None = None
+
+    def drain(self) -> None:
+        n = len(self.tasks)
+        while (i := next(self._claim)) < n:
+            lo, hi, ref = self.tasks[i]
+            try:
+                if ref:
+                    ys, Ps, cl, segs, cp, cg, step, y_ref, P_ref, c_ref, ref_step, _ = self.args
+                    _reference_correction(y_ref, P_ref, c_ref, segs, cp, cg, step, ref_step,
+                                          self.d_acc, self.d_end)
+                else:
+                    ys, Ps, cl, segs, cp, cg, step, *_, acc = self.args
+                    _advance_points(ys, Ps, cl, segs, cp, cg, step, acc, lo, hi)
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller
+                self.error = exc
+            if next(self._done) == n:
+                self.finished.set()
+
+
+def chunk_bounds(n_pts: int, n_threads: int) -> list[int]:
+    """Bounds of the chunks of points: about four a thread, at least two points each."""
+    size = max(MIN_POINTS_PER_THREAD, -(-n_pts // (4 * n_threads)))
+    return list(range(0, n_pts, size)) + [n_pts]
 
 
 def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs: np.ndarray,
@@ -194,28 +211,25 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
                      ref_step: float, acc: np.ndarray) -> None:
     """``twin.estimator_kernels.propagate_points`` on ``threads()`` threads (see there for the
     arguments): the N rows of ``ys`` advanced in place, ``acc`` (N, k, 4) filled."""
+    args = (ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref, P_ref, clearance_ref,
+            ref_step, acc)
     n_threads = min(_settings["threads"], max(1, ys.shape[0] // MIN_POINTS_PER_THREAD))
     if n_threads <= 1:
-        estimator_kernels.propagate_points(ys, Ps, clearances, segs, comp_p, comp_g, max_step,
-                                           y_ref, P_ref, clearance_ref, ref_step, acc)
+        estimator_kernels.propagate_points(*args)
         return
     if _settings["scheme"] == "prange":
-        _propagate_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref, P_ref,
-                          clearance_ref, ref_step, acc)
+        _propagate_prange(*args)
         return
     with_ref = ref_step > 0.0
     d_acc = np.zeros((segs.shape[0], 4))
     d_end = np.zeros(N_STATE)
-    bounds = split_points(ys.shape[0], n_threads, with_ref)
+    call = _Call(args, chunk_bounds(ys.shape[0], n_threads), with_ref, d_acc, d_end)
     pool = _workers(n_threads - 1)
-    futures = [pool.submit(_share, ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc,
-                           bounds[t], bounds[t + 1], y_ref, P_ref, clearance_ref, ref_step,
-                           d_acc, d_end, t == 0 and with_ref)
-               for t in range(n_threads - 1)]
-    # the caller's own share: the last, without the reference
-    _share(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc, bounds[-2], bounds[-1],
-           y_ref, P_ref, clearance_ref, ref_step, d_acc, d_end, n_threads == 1 and with_ref)
-    for f in futures:
-        f.result()
+    for _ in range(n_threads - 1):
+        pool.submit(call.drain)
+    call.drain()
+    call.finished.wait()
+    if call.error is not None:
+        raise call.error
     if with_ref:
         _apply_correction(ys, acc, d_acc, d_end)

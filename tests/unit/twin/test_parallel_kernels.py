@@ -88,11 +88,12 @@ def test_reference_correction_is_applied():
     assert np.max(np.abs(d)) > 0.0
 
 
-def test_split_balances_the_reference():
-    b = parallel_kernels.split_points(15, 2, True)
-    assert b[0] == 0 and b[-1] == 15
-    assert b[1] - b[0] + parallel_kernels.REFERENCE_POINTS == pytest.approx(b[2] - b[1], abs=1)
-    assert parallel_kernels.split_points(1, 2, False) == [0, 0, 1]
+def test_chunks_cover_every_point_once():
+    for n_pts in (2, 3, 15, 29, 100):
+        for th in (2, 3):
+            b = parallel_kernels.chunk_bounds(n_pts, th)
+            assert b[0] == 0 and b[-1] == n_pts
+            assert all(hi - lo >= 1 for lo, hi in zip(b[:-1], b[1:], strict=True))
 
 
 def test_bad_settings_are_refused():
