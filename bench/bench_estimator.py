@@ -226,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loop", action="store_true",
                     help="also time the whole live loop (twin.loop) at 3500 rpm")
     args = ap.parse_args(argv)
+    print(__import__("yardstick").yardstick_line(), flush=True)  # fixed workload, this run
     changes = {}
     for item in args.set:
         k, v = item.split("=", 1)

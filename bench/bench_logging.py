@@ -136,6 +136,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=int, default=3, help="simulated seconds of outputs")
     ap.add_argument("--repeats", type=int, default=3, help="repeats (best is kept)")
     args = ap.parse_args()
+    print(__import__("yardstick").yardstick_line(), flush=True)  # fixed workload, this run
     if args.seconds < 1 or args.repeats < 1:
         ap.error("--seconds and --repeats must be at least 1")
     params = song2025()

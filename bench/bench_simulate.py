@@ -71,6 +71,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     args = ap.parse_args()
+    print(__import__("yardstick").yardstick_line(), flush=True)  # fixed workload, this run
 
     from twin.drives import Drive
     from twin.model import A_DTE, build_model
