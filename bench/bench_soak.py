@@ -46,6 +46,31 @@ def rss_bytes() -> int:
     return psutil.Process().memory_info().rss
 
 
+class RssProbe:
+    """A sink (the loop hands it every batch, about every 50 ms of wall time) that reports
+    RSS each time the processed data time passes another ``every_s``."""
+
+    def __init__(self, every_s: float, reports: list[tuple[float, int]]) -> None:
+        self.every_s, self.reports = every_s, reports
+        self.loop: TwinLoop | None = None
+        self.t_wall0 = time.perf_counter()
+
+    def write(self, batch) -> None:
+        data_s = self.loop.processed_ns * 1e-9
+        if data_s < len(self.reports) * self.every_s:
+            return
+        rss = rss_bytes()
+        self.reports.append((data_s, rss))
+        wall = time.perf_counter() - self.t_wall0
+        print(f"{data_s:8.1f} s data  RSS {rss / 2**20:8.1f} MB  "
+              f"{(rss - self.reports[1][1]) / 2**20:+7.1f} MB since the first report  "
+              f"(wall {wall:.0f} s, x{data_s / wall:.2f} real time; "
+              f"{self.loop.rejected} rejected)", flush=True)
+
+    def close(self) -> None:
+        pass
+
+
 def soak(minutes: float, every_s: float, rpm: float, out_dir: str) -> list[tuple[float, int]]:
     """Run and report; returns (data s, RSS bytes) at every report."""
     logging.disable(logging.WARNING)  # the warm-up's cut drive holds its last block
@@ -56,27 +81,16 @@ def soak(minutes: float, every_s: float, rpm: float, out_dir: str) -> list[tuple
         s.close()
     logging.disable(logging.NOTSET)
 
-    sinks = make_sinks(out_dir, "soak", True)
-    loop = TwinLoop(make_tracker("ukf"), sinks)
     reports = [(0.0, rss_bytes())]
-    t_wall0 = time.perf_counter()
     print(f"{0.0:8.1f} s data  RSS {reports[0][1] / 2**20:8.1f} MB  (start)", flush=True)
-
-    def on_status(st) -> None:
-        data_s = loop.processed_ns * 1e-9
-        if data_s >= len(reports) * every_s:
-            rss = rss_bytes()
-            reports.append((data_s, rss))
-            wall = time.perf_counter() - t_wall0
-            print(f"{data_s:8.1f} s data  RSS {rss / 2**20:8.1f} MB  "
-                  f"{rss / 2**20 - reports[1][1] / 2**20:+7.1f} MB since the first report  "
-                  f"(wall {wall:.0f} s, x{data_s / wall:.2f} real time; "
-                  f"{loop.rejected} rejected)", flush=True)
-
+    probe = RssProbe(every_s, reports)
+    sinks = make_sinks(out_dir, "soak", True)
+    loop = TwinLoop(make_tracker("ukf"), [probe, *sinks])
+    probe.loop = loop
     src = IterSource(decode_input(t, p) for t, p in plant_messages(rpm, minutes * 60.0, seed=2))
-    loop.run(src, on_status=on_status)
-    for s in sinks:
-        s.close()
+    loop.run(src)
+    for sink in sinks:
+        sink.close()
     data_s = loop.processed_ns * 1e-9
     reports.append((data_s, rss_bytes()))
     return reports
