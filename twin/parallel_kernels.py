@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import itertools
 import os
+import queue
 import threading
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit, prange
@@ -50,7 +50,7 @@ def _default_threads() -> int:
 
 
 _settings = {"threads": _default_threads(), "scheme": "threads"}
-_pool: ThreadPoolExecutor | None = None
+_pool: _Workers | None = None
 _pool_lock = threading.Lock()
 
 
@@ -84,11 +84,37 @@ def scheme() -> str:
     return _settings["scheme"]
 
 
-def _workers(n: int) -> ThreadPoolExecutor:
+class _Workers:
+    """Persistent daemon threads taking calls from one queue (a C ``SimpleQueue``: the
+    hand-over costs a few microseconds, less than an executor's futures and locks)."""
+
+    def __init__(self, n: int) -> None:
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.threads = [threading.Thread(target=self._run, name=f"twin-points-{i}",
+                                         daemon=True) for i in range(n)]
+        for t in self.threads:
+            t.start()
+
+    def _run(self) -> None:
+        while (call := self.queue.get()) is not None:
+            call.drain()
+
+    def submit(self, call: _Call) -> None:
+        self.queue.put(call)
+
+    def shutdown(self, wait: bool = True) -> None:
+        for _ in self.threads:
+            self.queue.put(None)
+        if wait:
+            for t in self.threads:
+                t.join()
+
+
+def _workers(n: int) -> _Workers:
     global _pool
     with _pool_lock:
         if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=n, thread_name_prefix="twin-points")
+            _pool = _Workers(n)
         return _pool
 
 
@@ -226,7 +252,7 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
     call = _Call(args, chunk_bounds(ys.shape[0], n_threads), with_ref, d_acc, d_end)
     pool = _workers(n_threads - 1)
     for _ in range(n_threads - 1):
-        pool.submit(call.drain)
+        pool.submit(call)
     call.drain()
     call.finished.wait()
     if call.error is not None:
