@@ -114,15 +114,17 @@ def main() -> None:
         reports = soak(args.minutes, args.every_s, args.rpm, out)
         size = sum(os.path.getsize(os.path.join(out, f)) for f in os.listdir(out)
                    if f.startswith("soak"))
-    base = reports[1] if len(reports) > 2 else reports[0]
-    end = reports[-1]
+    # the last report taken while running (the sinks open), the first after the warm-up
+    run = reports[:-1] if len(reports) > 2 else reports
+    base, end = run[min(1, len(run) - 1)], run[-1]
     growth = (end[1] - base[1]) / 2**20
-    print(f"end: {end[0]:.1f} s data, RSS {end[1] / 2**20:.1f} MB; growth "
-          f"{growth:+.1f} MB from {base[0]:.0f} s to the end "
-          f"({(end[1] - reports[0][1]) / 2**20:+.1f} MB from the start); target < 50 MB over "
-          f"10 min: {'met' if growth < 50 else 'NOT met'}"
-          f"{'' if args.minutes >= 10 else ' (shorter run: scale with care)'}; "
-          f"logs {size / 1e6:.0f} MB", flush=True)
+    span = end[0] - base[0]
+    per_10_min = growth / span * 600.0 if span > 0 else float("nan")
+    print(f"end: {end[0]:.1f} s data, RSS {end[1] / 2**20:.1f} MB; growth {growth:+.1f} MB "
+          f"from {base[0]:.0f} s to {end[0]:.0f} s of data ({per_10_min:+.0f} MB per 10 min at "
+          f"that rate; {(end[1] - reports[0][1]) / 2**20:+.1f} MB from the start); target "
+          f"< 50 MB over 10 min: {'met' if per_10_min < 50 else 'NOT met'}; after closing the "
+          f"sinks RSS {reports[-1][1] / 2**20:.1f} MB; logs {size / 1e6:.0f} MB", flush=True)
     print(yardstick_line() + "  [after]", flush=True)
 
 
