@@ -42,10 +42,9 @@ smallest chunk of points a thread claims at once."""
 def _default_threads() -> int:
     env = os.environ.get("TWIN_KERNEL_THREADS", "").strip()
     if env:
-        n = int(env)
-        if n < 1:
-            raise ValueError(f"TWIN_KERNEL_THREADS must be >= 1, not {env!r}")
-        return n
+        if not env.isdigit() or int(env) < 1:
+            raise ValueError(f"TWIN_KERNEL_THREADS must be a whole number >= 1, not {env!r}")
+        return int(env)
     return 2 if (os.cpu_count() or 1) > 1 else 1
 
 

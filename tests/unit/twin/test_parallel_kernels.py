@@ -3,6 +3,10 @@ the same arithmetic), for every thread count and scheme, odd point counts includ
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -101,3 +105,16 @@ def test_bad_settings_are_refused():
         parallel_kernels.configure(threads=0)
     with pytest.raises(ValueError, match="scheme"):
         parallel_kernels.configure(scheme="gpu")
+
+
+@pytest.mark.parametrize(("env", "expect"), [("1", "1"), ("3", "3"), ("", None), ("0", "error"),
+                                             ("two", "error")])
+def test_thread_count_from_the_environment(env, expect):
+    code = "from twin import parallel_kernels as k; print(k.threads())"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "TWIN_KERNEL_THREADS": env}, timeout=120)
+    if expect == "error":
+        assert r.returncode != 0 and "TWIN_KERNEL_THREADS must be" in r.stderr
+    else:
+        default = "2" if (os.cpu_count() or 1) > 1 else "1"
+        assert r.stdout.strip() == (expect or default), r.stderr
