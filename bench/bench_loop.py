@@ -280,8 +280,9 @@ def bench_config(rpm, kind, sinks_on, msgs, args) -> str:
             if ls.size:
                 lat = (f"; latency p50 {np.percentile(ls, 50) * 1e3:.1f} ms p99 "
                        f"{np.percentile(ls, 99) * 1e3:.1f} ms ({ls.size} blocks, paced)")
-    return (f"{rpm:>5g} rpm {kind:>9} sinks {'on ' if sinks_on else 'off'} th "
-            f"{parallel_kernels.threads()}: end-to-end x{s.duration_s / wall:.2f}, tracker "
+    th = f"kernel threads {parallel_kernels.threads()}" if kind == "ukf" else "-" * 16
+    return (f"{rpm:>5g} rpm {kind:>9} sinks {'on ' if sinks_on else 'off'} {th}: "
+            f"end-to-end x{s.duration_s / wall:.2f}, tracker "
             f"x{s.realtime_factor:.2f} ({s.duration_s:.2f} s data, {wall:.2f} s wall, "
             f"{s.blocks} blocks, {s.rejected} rejected, {s.held_blocks} held, "
             f"logs {size / 1e6:.1f} MB){lat}")
