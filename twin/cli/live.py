@@ -115,14 +115,12 @@ def warm_up(tracker, params: SystemParams) -> None:
     import numpy as np
 
     from twin.drives import RPM_TO_RAD_S
-    from twin.model import NSEG
+    from twin.layout import make_segments
 
     lo = params.loads
     w = lo.speed_rpm * RPM_TO_RAD_S
-    segs = np.array([[1e-4, 0.0, w, w, lo.input_torque_mean_Nm, lo.input_torque_mean_Nm,
-                      lo.load_torque_mean_Nm, lo.load_torque_mean_Nm]] * 20)
-    assert segs.shape[1] == NSEG
-    segs[:, 1] = np.arange(20) * w * 1e-4
+    t_in, t_load = lo.input_torque_mean_Nm, lo.load_torque_mean_Nm
+    segs = make_segments(1e-4, np.arange(20) * w * 1e-4, w, w, t_in, t_in, t_load, t_load)
     acc = np.full((20, 4), np.nan)
     tracker.process(segs, np.arange(1, 21, dtype=np.int64) * 100_000, acc)
     tracker.reset()
@@ -141,20 +139,45 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
             sinks.append(McapSink(args.mcap, metadata=meta,
                                   attachments={"twin_parameters.json": params.to_json()}))
         if getattr(args, "rrd", None) or serve_port is not None:
-            sinks.append(RerunSink(rrd_path=getattr(args, "rrd", None),
-                                   serve_grpc_port=serve_port))
+            rerun = RerunSink(rrd_path=getattr(args, "rrd", None), serve_grpc_port=serve_port)
+            # the views first: close_sinks stops them before the Rerun sink closes the logger
+            sinks.append(live_views(rerun.logger, params, args.estimator))
+            sinks.append(rerun)
     except OSError as exc:
         close_sinks(sinks)
         raise CliError(f"cannot open an output file: {exc}") from None
     return sinks
 
 
+def live_views(logger, params: SystemParams, estimator: str):
+    """The gear view and running spectra beside the Rerun sink, and the blueprint of what
+    the live twin logs (the NIS panel only with the UKF)."""
+    from bridges.rerun_log import live_blueprint
+    from twin.model import ACOEF, BCOEF, build_model
+
+    from .views import LiveViews
+
+    if estimator != "ukf":  # the logger starts with the UKF's (default) blueprint
+        logger.set_blueprint(live_blueprint(estimator=False))
+    p = build_model(params).P
+    return LiveViews(logger, params, p[ACOEF], p[BCOEF])
+
+
 def close_sinks(sinks: list) -> None:
+    """Close every sink, then compact the .rrd files written (many small chunks otherwise)."""
     for s in sinks:
         try:
             s.close()
         except Exception as exc:  # noqa: BLE001 - close the others anyway
             print(f"warning: closing {type(s).__name__} failed: {exc}", file=sys.stderr)
+    for s in sinks:
+        path = getattr(s, "rrd_path", None)
+        if path and type(s).__name__ == "RerunSink":
+            from bridges.rerun_log import optimize_rrd
+
+            if not optimize_rrd(path):
+                print(f"note: {path} left as written; `rerun rrd optimize {path} -o OUT` "
+                      "compacts it", file=sys.stderr)
 
 
 def setup_logging(verbose: bool) -> None:
