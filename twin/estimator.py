@@ -40,7 +40,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
 from .estimator_health import Health, NisMonitor
-from .estimator_kernels import outputs_of_points, propagate_points
+from .estimator_kernels import outputs_of_points
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .estimator_update import (
@@ -66,6 +66,7 @@ from .model import (
     Model,
     build_model,
 )
+from .parallel_kernels import propagate_points  # the points on both cores
 from .params import SystemParams
 from .signals import Estimate
 from .simulation import static_equilibrium

@@ -351,8 +351,8 @@ _GROUPS = {"gears": GearPair, "bearing": BallBearing, "driven_support": LinearSu
 _RETIRED_GROUPS = ("solver", "estimator")
 """Groups that older parameter files carry but a parameter set no longer holds: the numerics
 (``Solver``, now passed to ``build_model``) and the UKF tuning (now the estimator's own
-settings). ``from_dict`` skips them, so that the shipped recordings' true_parameters.json still
-load; a group of these that is still a field of ``SystemParams`` is read as before."""
+settings, twin/estimator_tuning.py). ``from_dict`` skips them, so that the shipped recordings'
+true_parameters.json still load."""
 
 
 @dataclass(frozen=True)
