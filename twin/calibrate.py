@@ -295,8 +295,7 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
     """Fit ``knobs`` to ``drive`` with the bearing clearance held at ``clearance_m``."""
     cfg = settings or FitSettings()
     wall0 = time.perf_counter()
-    base = base.replace(**{"bearing.clearance_m": clearance_m,
-                           "estimator.clearance_prior_m": max(clearance_m, 1e-7)})
+    base = base.replace(**{"bearing.clearance_m": clearance_m})
     obj = _Objective(base, drive, clearance_m, knobs, cfg)
     x0 = np.array([k.start for k in knobs], dtype=np.float64)
     lo = np.array([k.lower for k in knobs])

@@ -46,6 +46,10 @@ from .layout import (
 from .model import rhs
 from .rhs_kernels import AUTO_FLANK, contact_set
 
+MAX_CUTS_PER_STEP = 16
+"""Most steps per ``max_step`` of a segment that event cutting may take (a tooth-pair switch
+and a separation per step need 3; physical states stay far below this)."""
+
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _time_to_crossing(v: float, rate: float, pitch: float, min_dt: float) -> float:
@@ -99,6 +103,10 @@ def advance_segment(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
     tau = 0.0
     n_steps = 0
     min_dt = 1e-3 * max_step
+    # A state far off the physical range (a sigma point thrown out by a bad update, tooth
+    # rattle chattering at contact) can ask for ever shorter cuts; past this many steps the
+    # segment is finished with plain steps, so that one call can never hang the loop.
+    max_cut_steps = MAX_CUTS_PER_STEP * (int(h_total / max_step) + 1) + 64
     no_aux = np.empty(0)
     aux = np.empty(N_AUX)
     while tau < h_total:
@@ -110,9 +118,11 @@ def advance_segment(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
         rhs(tau, y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, k1, aux)
         v_in, v_out, r_in, r_out = aux[A_VIN], aux[A_VOUT], aux[A_RIN], aux[A_ROUT]
         p_d, r_d, p_b, r_b = aux[A_PD], aux[A_PDR], aux[A_PB], aux[A_PBR]
-        h = min(h, _time_to_crossing(v_in, r_in, pitch, min_dt),
-                _time_to_crossing(v_out, r_out, pitch, min_dt),
-                _time_to_zero(p_d, r_d, min_dt), _time_to_zero(p_b, r_b, min_dt))
+        if n_steps < max_cut_steps:
+            h = min(h, _time_to_crossing(v_in, r_in, pitch, min_dt),
+                    _time_to_crossing(v_out, r_out, pitch, min_dt),
+                    _time_to_zero(p_d, r_d, min_dt), _time_to_zero(p_b, r_b, min_dt))
+            h = max(h, min(min_dt, h_total - tau))  # never a step that makes no progress
         # the tooth pairs and the flank that hold over this step, from its midpoint
         j_lo, j_hi = contact_set(v_in + 0.5 * h * r_in, v_out + 0.5 * h * r_out, P[ZP])
         flank = _flank_at(p_d + 0.5 * h * r_d, p_b + 0.5 * h * r_b)

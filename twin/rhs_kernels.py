@@ -223,6 +223,10 @@ def mesh_geometry_dynamic(y: np.ndarray, phi: float, w: float, e: float, P: np.n
             -dbt * c_be, -dbt * s_be, dbt * c_be, dbt * s_be, rate_in, udot)
 
 
+MAX_PAIRS_IN_CONTACT = 4
+"""More tooth pairs than a spur mesh can have in contact at once (contact ratio < 2.5)."""
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def mesh_stiffness(big_u: float, l_sin_al: float, P: np.ndarray, comp_p: np.ndarray,
                    comp_g: np.ndarray, j_lo: int, j_hi: int, auto_set: bool):
@@ -239,6 +243,10 @@ def mesh_stiffness(big_u: float, l_sin_al: float, P: np.ndarray, comp_p: np.ndar
     if auto_set:
         j_lo = int(math.ceil((big_u - P[UEND]) / pitch))
         j_hi = int(math.floor((big_u - u_lo) / pitch))
+    if not float(j_hi) - float(j_lo) < MAX_PAIRS_IN_CONTACT:  # also NaN and int overflow
+        # only a state far off the physical range (a NaN or a huge phase) gets here: cap
+        # the pairs so that the sum cannot run for 2^63 iterations
+        j_hi = j_lo + MAX_PAIRS_IN_CONTACT - 1
     k_m = 0.0
     for j in range(j_lo, j_hi + 1):
         u_p = big_u - j * pitch

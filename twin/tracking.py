@@ -105,7 +105,7 @@ class OpenLoopTracker:
                  clearance_m: float | None = None, max_step_s: float | None = None) -> None:
         self.model = model
         self.clearance_m = model.clearance_m if clearance_m is None else clearance_m
-        self.max_step_s = model.params.solver.max_step_s if max_step_s is None else max_step_s
+        self.max_step_s = model.solver.max_step_s if max_step_s is None else max_step_s
         self.state_every = max(1, int(state_every))
         self._y0 = np.array(y0, dtype=np.float64)
         self.y = self._y0.copy()

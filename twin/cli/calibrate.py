@@ -14,6 +14,7 @@ import os
 import warnings
 
 from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, from_study, resolve
+from twin.estimator_tuning import EstimatorTuning
 from twin.params import load_parameters
 
 from . import CliError
@@ -123,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         source.close()
     settings = FitSettings(max_step_s=args.max_step_us * 1e-6, skip_s=args.skip_s,
-                           presettle_s=base.estimator.presettle_s,
+                           presettle_s=EstimatorTuning().presettle_s,
                            max_nfev=args.max_evaluations)
     result = calibrate(drive, base, clearance_m, knobs, settings)
     record = calibration_record(result, args.file, clearance_m, [k.name for k in knobs])
