@@ -248,6 +248,46 @@ def _log_views(log, view: _GearView, params) -> None:
                     params, view.a, view.b)
 
 
+def recording_metadata(args: argparse.Namespace, params, plant: Plant, sensor) -> dict:
+    """The MCAP metadata record ``gear_twin`` of a recording (nothing in it depends on
+    the wall clock or the output path)."""
+    metadata = {
+        "command": "twin record",
+        "version": __version__,
+        "profile": args.profile,
+        "arguments": json.dumps(recording_arguments(args), sort_keys=True),
+        "true_bearing_clearance_m": repr(params.bearing.clearance_m),
+        "duration_s": repr(args.duration_s),
+        "t0_ns": str(plant.t0_ns),
+        "seed": str(args.seed),
+        "accel_rate_hz": repr(plant.accelerometer.rate_hz),
+        "accel_block_s": repr(plant.accelerometer.block_ns * 1e-9),
+        "accel_noise_rms_m_per_s2": repr(args.accel_noise_rms),
+        "drive_rate_hz": repr(1e9 / (plant.drive_every * plant.period_ns)),
+        "truth_rate_hz": repr(1e9 / (plant.truth_every * plant.period_ns)),
+        "plant_max_step_s": repr(plant.max_step_s),
+        "settle_s": repr(plant.settle_s),
+        "parameter_set": params.name,
+    }
+    if not sensor.is_ideal:
+        metadata["sensor_model"] = json.dumps(sensor.to_dict(), sort_keys=True)
+        metadata["sensor_fine_steps_per_sample"] = str(plant.fine_steps)
+    return metadata
+
+
+def drive_record(drive: Drive) -> str:
+    """The attachment ``drive.json``: the drive profile as recorded."""
+    return json.dumps({
+        "speed_rpm": drive.speed_rpm, "to_speed_rpm": drive.to_speed_rpm,
+        "ramp_start_s": drive.ramp_start_s, "ramp_end_s": drive.ramp_end_s,
+        "input_torque_mean_Nm": drive.input_torque_mean_Nm,
+        "input_torque_amplitude_Nm": drive.input_torque_amplitude_Nm,
+        "load_torque_mean_Nm": drive.load_torque_mean_Nm,
+        "load_torque_amplitude_Nm": drive.load_torque_amplitude_Nm,
+        "gear_ratio": drive.gear_ratio, "load_steps": [list(s) for s in drive.load_steps],
+    }, indent=2, sort_keys=True)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.profile not in PROFILES:
         raise CliError(f"unknown profile {args.profile!r}: use one of {', '.join(PROFILES)}")
@@ -273,36 +313,8 @@ def run(args: argparse.Namespace) -> int:
     if args.rrd:
         plant.observer = view
     stream = plant.samples(args.duration_s, progress=progress)  # checks the duration now
-    metadata = {
-        "command": "twin record",
-        "version": __version__,
-        "profile": args.profile,
-        "arguments": json.dumps(recording_arguments(args), sort_keys=True),
-        "true_bearing_clearance_m": repr(params.bearing.clearance_m),
-        "duration_s": repr(args.duration_s),
-        "t0_ns": str(plant.t0_ns),
-        "seed": str(args.seed),
-        "accel_rate_hz": repr(plant.accelerometer.rate_hz),
-        "accel_block_s": repr(plant.accelerometer.block_ns * 1e-9),
-        "accel_noise_rms_m_per_s2": repr(args.accel_noise_rms),
-        "drive_rate_hz": repr(1e9 / (plant.drive_every * plant.period_ns)),
-        "truth_rate_hz": repr(1e9 / (plant.truth_every * plant.period_ns)),
-        "plant_max_step_s": repr(plant.max_step_s),
-        "settle_s": repr(plant.settle_s),
-        "parameter_set": params.name,
-    }
-    if not sensor.is_ideal:
-        metadata["sensor_model"] = json.dumps(sensor.to_dict(), sort_keys=True)
-        metadata["sensor_fine_steps_per_sample"] = str(plant.fine_steps)
-    drive_json = json.dumps({
-        "speed_rpm": drive.speed_rpm, "to_speed_rpm": drive.to_speed_rpm,
-        "ramp_start_s": drive.ramp_start_s, "ramp_end_s": drive.ramp_end_s,
-        "input_torque_mean_Nm": drive.input_torque_mean_Nm,
-        "input_torque_amplitude_Nm": drive.input_torque_amplitude_Nm,
-        "load_torque_mean_Nm": drive.load_torque_mean_Nm,
-        "load_torque_amplitude_Nm": drive.load_torque_amplitude_Nm,
-        "gear_ratio": drive.gear_ratio, "load_steps": [list(s) for s in drive.load_steps],
-    }, indent=2, sort_keys=True)
+    metadata = recording_metadata(args, params, plant, sensor)
+    drive_json = drive_record(drive)
 
     logger = None
     if args.rrd:
