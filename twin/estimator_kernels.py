@@ -22,6 +22,56 @@ def _accelerations(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nda
     rhs(seg[SEG_H], y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, dy, aux)
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def reference_correction(y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: float,
+                         segs: np.ndarray, comp_p: np.ndarray, comp_g: np.ndarray,
+                         max_step: float, ref_step: float, d_acc: np.ndarray,
+                         d_end: np.ndarray) -> None:
+    """Fine-minus-coarse differences of the reference (``d_acc`` (k, 4) at every sample,
+    ``d_end`` at the end); ``y_ref`` ends on the fine trajectory."""
+    dy = np.empty(N_STATE)
+    aux = np.empty(N_AUX)
+    coarse = y_ref.copy()
+    for i in range(segs.shape[0]):
+        advance_segment(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, max_step)
+        advance_segment(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, ref_step)
+        _accelerations(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
+        for c in range(4):
+            d_acc[i, c] = -dy[5 + c]
+        _accelerations(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
+        for c in range(4):
+            d_acc[i, c] += dy[5 + c]
+    for j in range(N_STATE):
+        d_end[j] = y_ref[j] - coarse[j]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def advance_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs: np.ndarray,
+                   comp_p: np.ndarray, comp_g: np.ndarray, max_step: float, acc: np.ndarray,
+                   lo: int, hi: int) -> None:
+    """Points ``lo:hi`` across ``segs``, their uncorrected accelerations into ``acc``."""
+    dyn = np.empty(N_STATE)
+    auxn = np.empty(N_AUX)
+    for n in range(lo, hi):
+        for i in range(segs.shape[0]):
+            advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
+            _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
+            for c in range(4):
+                acc[n, i, c] = dyn[5 + c]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def apply_correction(ys: np.ndarray, acc: np.ndarray, d_acc: np.ndarray,
+                     d_end: np.ndarray) -> None:
+    """Every point shifted by the reference's fine-minus-coarse differences."""
+    for n in range(ys.shape[0]):
+        for i in range(acc.shape[1]):
+            for c in range(4):
+                acc[n, i, c] += d_acc[i, c]
+        for j in range(N_STATE):
+            ys[n, j] += d_end[j]
+
+
 @njit(cache=True, error_model="numpy")
 def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs: np.ndarray,
                      comp_p: np.ndarray, comp_g: np.ndarray, max_step: float,
@@ -37,35 +87,13 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
     common discretisation error is that of the fine step. ``y_ref`` ends on the fine
     trajectory.
     """
-    n_pts = ys.shape[0]
-    k = segs.shape[0]
-    d_acc = np.zeros((k, 4))
+    d_acc = np.zeros((segs.shape[0], 4))
     d_end = np.zeros(N_STATE)
+    advance_points(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc, 0, ys.shape[0])
     if ref_step > 0.0:
-        dy = np.empty(N_STATE)
-        aux = np.empty(N_AUX)
-        coarse = y_ref.copy()
-        for i in range(k):
-            advance_segment(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, max_step)
-            advance_segment(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, ref_step)
-            _accelerations(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
-            for c in range(4):
-                d_acc[i, c] = -dy[5 + c]
-            _accelerations(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
-            for c in range(4):
-                d_acc[i, c] += dy[5 + c]
-        for j in range(N_STATE):
-            d_end[j] = y_ref[j] - coarse[j]
-    for n in range(n_pts):
-        dyn = np.empty(N_STATE)
-        auxn = np.empty(N_AUX)
-        for i in range(k):
-            advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
-            _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
-            for c in range(4):
-                acc[n, i, c] = dyn[5 + c] + d_acc[i, c]
-        for j in range(N_STATE):
-            ys[n, j] += d_end[j]
+        reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
+                             ref_step, d_acc, d_end)
+        apply_correction(ys, acc, d_acc, d_end)
 
 
 @njit(cache=True, error_model="numpy")

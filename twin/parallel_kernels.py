@@ -28,7 +28,12 @@ import numpy as np
 from numba import njit, prange
 
 from . import estimator_kernels
-from .estimator_kernels import _accelerations
+from .estimator_kernels import (
+    _accelerations,
+    advance_points,
+    apply_correction,
+    reference_correction,
+)
 from .integrate import advance_segment
 from .model import N_AUX, N_STATE
 
@@ -119,55 +124,6 @@ def _workers(n: int) -> _Workers:
 
 # -- compiled parts (GIL released) -----------------------------------------------------------
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _reference_correction(y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: float,
-                          segs: np.ndarray, comp_p: np.ndarray, comp_g: np.ndarray,
-                          max_step: float, ref_step: float, d_acc: np.ndarray,
-                          d_end: np.ndarray) -> None:
-    """Fine-minus-coarse differences of the reference (``d_acc`` (k, 4) at every sample,
-    ``d_end`` at the end); ``y_ref`` ends on the fine trajectory."""
-    dy = np.empty(N_STATE)
-    aux = np.empty(N_AUX)
-    coarse = y_ref.copy()
-    for i in range(segs.shape[0]):
-        advance_segment(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, max_step)
-        advance_segment(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, ref_step)
-        _accelerations(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
-        for c in range(4):
-            d_acc[i, c] = -dy[5 + c]
-        _accelerations(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
-        for c in range(4):
-            d_acc[i, c] += dy[5 + c]
-    for j in range(N_STATE):
-        d_end[j] = y_ref[j] - coarse[j]
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _advance_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs: np.ndarray,
-                    comp_p: np.ndarray, comp_g: np.ndarray, max_step: float, acc: np.ndarray,
-                    lo: int, hi: int) -> None:
-    """Points ``lo:hi`` across ``segs``, their uncorrected accelerations into ``acc``."""
-    dyn = np.empty(N_STATE)
-    auxn = np.empty(N_AUX)
-    for n in range(lo, hi):
-        for i in range(segs.shape[0]):
-            advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
-            _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
-            for c in range(4):
-                acc[n, i, c] = dyn[5 + c]
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _apply_correction(ys: np.ndarray, acc: np.ndarray, d_acc: np.ndarray,
-                      d_end: np.ndarray) -> None:
-    for n in range(ys.shape[0]):
-        for i in range(acc.shape[1]):
-            for c in range(4):
-                acc[n, i, c] += d_acc[i, c]
-        for j in range(N_STATE):
-            ys[n, j] += d_end[j]
-
-
 @njit(cache=True, parallel=True, error_model="numpy")
 def _propagate_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref, P_ref,
                       clearance_ref, ref_step, acc):
@@ -175,8 +131,8 @@ def _propagate_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref,
     d_acc = np.zeros((k, 4))
     d_end = np.zeros(N_STATE)
     if ref_step > 0.0:
-        _reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
-                              ref_step, d_acc, d_end)
+        reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
+                             ref_step, d_acc, d_end)
     for n in prange(ys.shape[0]):
         dyn = np.empty(N_STATE)
         auxn = np.empty(N_AUX)
@@ -213,11 +169,11 @@ class _Call:
             try:
                 if ref:
                     ys, Ps, cl, segs, cp, cg, step, y_ref, P_ref, c_ref, ref_step, _ = self.args
-                    _reference_correction(y_ref, P_ref, c_ref, segs, cp, cg, step, ref_step,
-                                          self.d_acc, self.d_end)
+                    reference_correction(y_ref, P_ref, c_ref, segs, cp, cg, step, ref_step,
+                                         self.d_acc, self.d_end)
                 else:
                     ys, Ps, cl, segs, cp, cg, step, *_, acc = self.args
-                    _advance_points(ys, Ps, cl, segs, cp, cg, step, acc, lo, hi)
+                    advance_points(ys, Ps, cl, segs, cp, cg, step, acc, lo, hi)
             except BaseException as exc:  # noqa: BLE001 - re-raised in the caller
                 self.error = exc
             if next(self._done) == n:
@@ -257,4 +213,4 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
     if call.error is not None:
         raise call.error
     if with_ref:
-        _apply_correction(ys, acc, d_acc, d_end)
+        apply_correction(ys, acc, d_acc, d_end)
