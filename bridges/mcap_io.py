@@ -767,27 +767,27 @@ def read_samples(
         )
 
 
-def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
-    """All metadata records as ``{name: {key: value}}`` (works on unfinished files too)."""
+def _summary_records(path: str | os.PathLike[str], kind: str) -> dict:
+    """``kind`` (``metadata`` or ``attachments``) from a finished file's index, or by a scan
+    of an unfinished or damaged one."""
     path = os.fspath(path)
     if is_finished(path):
         try:
             with open(path, "rb") as f:
                 reader = make_reader(f, validate_crcs=True)
-                return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+                if kind == "metadata":
+                    return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+                return {a.name: bytes(a.data) for a in reader.iter_attachments()}
         except Exception:  # noqa: BLE001 - a damaged summary: scan instead
             pass
-    return _scan(path, want_messages=False).metadata
+    return getattr(_scan(path, want_messages=False), kind)
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """All metadata records as ``{name: {key: value}}`` (works on unfinished files too)."""
+    return _summary_records(path, "metadata")
 
 
 def read_attachments(path: str | os.PathLike[str]) -> dict[str, bytes]:
     """All attachments as ``{name: data}`` (works on unfinished files too)."""
-    path = os.fspath(path)
-    if is_finished(path):
-        try:
-            with open(path, "rb") as f:
-                reader = make_reader(f, validate_crcs=True)
-                return {a.name: bytes(a.data) for a in reader.iter_attachments()}
-        except Exception:  # noqa: BLE001 - a damaged summary: scan instead
-            pass
-    return _scan(path, want_messages=False).attachments
+    return _summary_records(path, "attachments")

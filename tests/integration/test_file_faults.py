@@ -26,7 +26,6 @@ pytestmark = pytest.mark.timeout(300)
 
 ROOT = Path(__file__).resolve().parents[2]
 RECORDING = ROOT / "recordings" / "constant_1000rpm_10um.mcap"
-needs_recording = pytest.mark.skipif(not RECORDING.exists(), reason="no shipped recording")
 INPUTS = ["/drive/speed", "/drive/torque", "/sensors/accel", "/truth/state"]
 
 
@@ -57,7 +56,6 @@ def _flip(src: Path, dst: Path, offset: int) -> None:
 # --------------------------------------------------------------------------- 7.4
 
 
-@needs_recording
 @pytest.mark.parametrize("where", ["chunk", "chunk_index"])
 def test_a_flipped_bit_in_a_finished_mcap_is_reported_never_read_silently(where, tmp_path,
                                                                           capsys):
@@ -91,7 +89,6 @@ def test_a_flipped_bit_in_a_finished_mcap_is_reported_never_read_silently(where,
 # --------------------------------------------------------------------------- 7.6
 
 
-@needs_recording
 def test_inspect_reads_a_directory_of_pieces_as_one_recording(tmp_path, capsys):
     out_dir = tmp_path / "logs"
     out_dir.mkdir()
@@ -115,7 +112,6 @@ def test_inspect_reads_a_directory_of_pieces_as_one_recording(tmp_path, capsys):
     assert again["messages"] == summary["messages"] and again["estimate"] == summary["estimate"]
 
 
-@needs_recording
 def test_damaged_rrd_files_give_one_line_errors_or_are_recovered(tmp_path, capsys):
     good = tmp_path / "good.rrd"
     assert cli_main(["replay", str(RECORDING), "--estimator", "none", "--rrd", str(good)]) == 0
@@ -248,7 +244,6 @@ def _decoded(m: bm.RawMessage) -> tuple:
     return (m.topic, m.log_time_ns, s)
 
 
-@needs_recording
 def test_sigterm_during_a_split_replay_leaves_every_piece_finished(tmp_path):
     out = tmp_path / "logs"
     out.mkdir()

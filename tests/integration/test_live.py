@@ -35,7 +35,6 @@ pytestmark = pytest.mark.timeout(120)
 
 ROOT = Path(__file__).resolve().parents[2]
 RECORDING = ROOT / "recordings" / "constant_1000rpm_10um.mcap"
-needs_recording = pytest.mark.skipif(not RECORDING.exists(), reason="no shipped recording")
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +182,6 @@ def test_plant_and_twin_in_one_process_match_a_replay(tracker_factory):
     assert replies[f"{prefix}/twin/last/status"]["state"] == "stale_input"
 
 
-@needs_recording
 def test_plant_process_and_twin_match_the_replay_of_the_recording(tracker_factory, tmp_path):
     prefix = "test/procs"
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
@@ -210,7 +208,6 @@ def test_plant_process_and_twin_match_the_replay_of_the_recording(tracker_factor
     assert again.states == replay.states
 
 
-@needs_recording
 def test_through_a_router_with_plant_and_twin_as_clients(tracker_factory):
     prefix = "test/router"
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
@@ -328,7 +325,6 @@ def test_a_client_written_from_the_protocol_document_with_faults(tmp_path):
     assert len(recorded) == good
 
 
-@needs_recording
 def test_plant_killed_then_restarted_twin_goes_stale_and_resumes(tracker_factory):
     prefix = "test/restart"
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
@@ -354,7 +350,6 @@ def test_plant_killed_then_restarted_twin_goes_stale_and_resumes(tracker_factory
         status_sub.close()
 
 
-@needs_recording
 def test_twin_killed_leaves_a_recoverable_mcap_and_restarts(tmp_path):
     prefix = "test/twinkill"
     endpoint = bz.loopback_endpoint(bz.free_loopback_port())
@@ -393,7 +388,6 @@ def test_twin_killed_leaves_a_recoverable_mcap_and_restarts(tmp_path):
     assert bm.is_finished(out2)
 
 
-@needs_recording
 def test_replay_cli_is_repeatable_and_writes_its_files(tmp_path, capsys):
     results = []
     for i in range(2):
@@ -427,7 +421,6 @@ def test_replay_of_a_missing_or_bad_file_is_a_clear_error(tmp_path, capsys):
     assert "nope.mcap" in err and "bad.mcap" in err
 
 
-@needs_recording
 def test_demo_plays_the_shipped_recording_and_names_its_files(tmp_path):
     res = subprocess.run([sys.executable, "-m", "twin.cli", "demo", "--estimator", "none",
                           "--speedup", "4", "--out-dir", str(tmp_path)],
@@ -439,7 +432,6 @@ def test_demo_plays_the_shipped_recording_and_names_its_files(tmp_path):
     assert bm.is_finished(tmp_path / "twin_demo.mcap")
 
 
-@needs_recording
 def test_live_ukf_estimates_equal_the_replay_of_the_same_messages():
     """The virtual sensor over loopback Zenoh gives the estimates that a replay of the same
     messages gives, exactly (tolerance: none): the loop integrates a block only once its

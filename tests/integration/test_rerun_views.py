@@ -106,7 +106,6 @@ def test_record_rrd_fills_its_own_blueprint(tmp_path, capsys):
 
 
 @needs_cli
-@pytest.mark.skipif(not RECORDING.exists(), reason="shipped recording missing")
 def test_live_twin_rrd_fills_every_panel_and_is_compact(tmp_path, capsys):
     """What `twin demo` and `twin run` write (the same sinks, via `twin replay` here, which is
     faster): gear view and spectra included, every panel filled, chunks near the bound."""
@@ -130,7 +129,6 @@ def test_rerun_cli_is_found():
 
 
 @needs_cli
-@pytest.mark.skipif(not RECORDING.exists(), reason="shipped recording missing")
 def test_open_loop_twin_gets_a_blueprint_without_the_filter(tmp_path, capsys):
     rrd = tmp_path / "open_loop.rrd"
     assert cli_main(["replay", str(RECORDING), "--estimator", "none", "--rrd", str(rrd)]) == 0

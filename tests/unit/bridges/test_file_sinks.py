@@ -32,7 +32,6 @@ pytestmark = pytest.mark.timeout(300)
 
 ROOT = Path(__file__).resolve().parents[3]
 RECORDING = ROOT / "recordings" / "constant_1000rpm_10um.mcap"
-needs_recording = pytest.mark.skipif(not RECORDING.exists(), reason="no shipped recording")
 
 
 @pytest.fixture(scope="module")
@@ -159,7 +158,6 @@ def _replay(tracker_factory, source, sinks):
     return summary, out.states
 
 
-@needs_recording
 def test_split_pieces_lose_and_duplicate_nothing(tracker_factory, tmp_path):
     split = SplitPolicy(split_s=1.0)
     (tmp_path / "cut").mkdir()
@@ -212,7 +210,6 @@ def test_split_pieces_lose_and_duplicate_nothing(tracker_factory, tmp_path):
         assert np.array_equal(tt[order], t) and np.array_equal(vv[order], v), entity
 
 
-@needs_recording
 def test_split_by_size_and_retention_keeps_exactly_n(tracker_factory, tmp_path):
     by_size = McapSink(tmp_path / "s.mcap", split=SplitPolicy(split_mb=0.4))
     kept = McapSink(tmp_path / "k.mcap", split=SplitPolicy(split_s=0.5),
@@ -261,7 +258,6 @@ def _two_epochs() -> list:
     return first + [SourceEvent("leave"), SourceEvent("join")] + first
 
 
-@needs_recording
 def test_a_plant_restart_is_a_new_epoch_in_mcap_and_rrd(tracker_factory, tmp_path):
     mcap = McapSink(tmp_path / "e.mcap")
     rrd = RerunSink(rrd_path=tmp_path / "e.rrd")
