@@ -282,6 +282,20 @@ def _long_run_score_covariance(jac: np.ndarray, res: np.ndarray, lags: int) -> n
     return s
 
 
+def sensor_corrections(knobs: list[Knob], coords: np.ndarray, sample_period_s: float
+                       ) -> dict[str, float]:
+    """The sensor knobs' values as the parameter file's ``sensor_corrections`` (gain, bias in
+    m/s^2, rotation in deg, delay in s), which :class:`twin.sensor_correction.SensorCorrection`
+    undoes on the twin's input."""
+    out: dict[str, float] = {}
+    for k, x in zip(knobs, coords, strict=True):
+        if k.kind != "sensor":
+            continue
+        v, _ = reported_value(SystemParams(), k, float(x), 0.0)
+        out[k.name] = v * sample_period_s if k.name == "sensor.delay" else v
+    return out
+
+
 def check_clearance_um(clearance_um: float) -> float:
     """The known clearance in m, or CalibrationError if it is out of range."""
     if not (math.isfinite(clearance_um) and 0.0 <= clearance_um < MAX_CLEARANCE_UM):
@@ -318,14 +332,12 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
     cov = cov_hac if np.trace(cov_hac) > np.trace(cov_white) else cov_white
     std = np.sqrt(np.maximum(np.diag(cov_white), np.diag(cov_hac)))
     fitted: dict[str, dict[str, float]] = {}
-    sensor: dict[str, float] = {}
     for k, x, sx in zip(knobs, sol.x, std, strict=True):
         v, sv = reported_value(base, k, float(x), float(sx))
         if k.name == "sensor.delay":
             v, sv = v * drive.sample_period_s, sv * drive.sample_period_s
         fitted[k.name] = {"value": v, "std": sv, "unit": k.unit}
-        if k.kind == "sensor":
-            sensor[k.name] = v
+    sensor = sensor_corrections(knobs, sol.x, drive.sample_period_s)
     params = apply_physical(base, knobs, sol.x)
     params = params.replace(name=f"{base.name}-calibrated")
     # Gaussian log-likelihood with each channel's residual variance at its ML value

@@ -36,6 +36,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING
 
 from .admission import LOOP_REASONS, SeqCounter, entry_fault
 from .epoch import Epoch
@@ -66,6 +67,9 @@ from .signals import (
 )
 from .tracking import Tracker, TrackerOutput
 
+if TYPE_CHECKING:
+    from .sensor_correction import SensorCorrection
+
 # The ports are re-exported for code written before they had a module of their own.
 __all__ = ["INPUT_TYPES", "LOOP_REASONS", "IterSource", "LoopConfig", "LoopState", "LoopSummary",
            "OutputBatch", "PacedSource", "Rejection", "Sink", "Source", "SourceEvent", "TwinLoop"]
@@ -81,8 +85,11 @@ class TwinLoop(CountersView):
 
     def __init__(self, tracker: Tracker, sinks: Iterable[Sink] = (),
                  config: LoopConfig | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, *,
+                 accel_correction: SensorCorrection | None = None) -> None:
         self.tracker = tracker
+        self.accel_correction = accel_correction
+        """Undoes a calibrated sensor map on each block before the tracker sees it."""
         self.cfg = config or LoopConfig()
         self.clock = clock
         self.state = LoopState.WAITING
@@ -283,6 +290,10 @@ class TwinLoop(CountersView):
 
     def _run_block(self, block: AccelBlock, arrived: float) -> None:
         w0 = time.perf_counter()
+        if self.accel_correction is not None:
+            block = self.accel_correction.apply(block)
+            if not block.n_samples:  # all before data time 0 once re-stamped
+                return
         ep = self.epoch
         times, rows, n_gap, restart = ep.block_rows(block, self.cfg.max_gap_s)
         if restart:

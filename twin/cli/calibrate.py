@@ -18,7 +18,13 @@ from twin.estimator_tuning import EstimatorTuning
 from twin.params import load_parameters
 
 from . import CliError
-from .common import add_parameters_arg, check_output_path, positive_float, print_json
+from .common import (
+    add_parameters_arg,
+    calibration_path,
+    check_output_path,
+    positive_float,
+    print_json,
+)
 
 
 def recommended_from_summary(summary: dict) -> list[str] | None:
@@ -88,8 +94,7 @@ def figure_path(out: str) -> str:
 
 def record_path(out: str) -> str:
     """The calibration's record beside the parameter file: PARAMS.calibration.json."""
-    root, _ = os.path.splitext(out)
-    return root + ".calibration.json"
+    return calibration_path(out)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -152,8 +157,8 @@ def run(args: argparse.Namespace) -> int:
     nom = ", ".join(f"{c} {v:.3g}" for c, v in result.nominal_residual_rms_m_per_s2.items())
     print(f"  residual RMS (m/s^2): {rms}; before the fit: {nom}")
     if result.sensor:
-        print("  note: sensor corrections are recorded as sensor_corrections in "
-              f"{record_path(args.out)}; the twin's model does not apply them")
+        print(f"  sensor corrections: recorded as sensor_corrections in {record_path(args.out)}"
+              f"; twin run/replay/demo --parameters {args.out} undo them on the samples")
     print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
     if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
         print("  warning: some parameters are not identifiable from this drive (std not finite)")

@@ -143,6 +143,47 @@ def add_parameters_arg(p: argparse.ArgumentParser) -> None:
                    help="named parameter set or a JSON file (default: song2025)")
 
 
+def calibration_path(parameters: str) -> str:
+    """The calibration's record beside a parameter file: PARAMS.calibration.json (written by
+    ``twin calibrate``; it carries ``sensor_corrections``)."""
+    root, _ = os.path.splitext(parameters)
+    return root + ".calibration.json"
+
+
+def add_sensor_corrections_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sensor-corrections", default="auto", metavar="auto|none|FILE.json",
+                   help="accelerometer corrections (gain, bias, axis rotation, delay) undone "
+                        "on the samples before the twin uses them: auto (default) takes the "
+                        "sensor_corrections of PARAMS.calibration.json beside a --parameters "
+                        "file written by 'twin calibrate'; none applies none; or a JSON file "
+                        "holding a sensor_corrections object")
+
+
+def load_sensor_correction(parameters: str, choice: str = "auto"):
+    """The :class:`twin.sensor_correction.SensorCorrection` that ``--sensor-corrections``
+    names (None when there is none to apply); a bad file is a one-line CliError."""
+    from twin.sensor_correction import SensorCorrection
+
+    if choice == "none":
+        return None
+    if choice == "auto":
+        path = calibration_path(parameters)
+        if not (parameters.endswith(".json") and os.path.isfile(path)):
+            return None
+    else:
+        path = choice
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+        if not isinstance(data, dict) or not isinstance(data.get("sensor_corrections", {}),
+                                                        dict):
+            raise ValueError("expected a JSON object with a sensor_corrections object")
+        correction = SensorCorrection.from_corrections(data.get("sensor_corrections", {}))
+    except (OSError, ValueError) as exc:
+        raise CliError(f"--sensor-corrections {path}: {exc}") from None
+    return None if correction.is_identity else correction
+
+
 class Progress:
     """A one-line progress bar on stderr (only when stderr is a terminal, unless forced)."""
 

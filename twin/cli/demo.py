@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from . import CliError
-from .common import check_output_dir
+from .common import add_sensor_corrections_arg, check_output_dir
 from .common import speedup as speedup_type
 from .live import LiveSession, StatusLine, StopFlag, fmt_um, run_live, setup_logging
 from .summary import summary_dict
@@ -59,6 +59,7 @@ def add_parser(sub) -> None:
                    help="ukf: the virtual sensor (default); none: the model alone")
     p.add_argument("--parameters", default="song2025", metavar="NAME|FILE.json",
                    help="the twin's parameter set (default song2025)")
+    add_sensor_corrections_arg(p)
     p.add_argument("--speedup", type=speedup_type, default=1.0,
                    help="play the drive this many times faster than real time, in [0.001, "
                         "1000] (default 1)")
@@ -113,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     live = argparse.Namespace(
         prefix=args.prefix, zenoh_config=args.zenoh_config, connect=list(args.connect),
         listen=[endpoint, *args.listen[1:]], mode=None, parameters=args.parameters,
+        sensor_corrections=args.sensor_corrections,
         estimator=args.estimator, mcap=str(mcap_path), rrd=str(rrd_path),
         rerun_serve=args.rerun_serve, hold_timeout_s=0.5, state_rate_hz=100.0,
         stale_after_s=2.0, duration_s=None, exit_when_plant_leaves=True,

@@ -19,7 +19,13 @@ from twin.params import SystemParams, load_parameters
 from twin.signals import LoopState, Status
 
 from . import CliError
-from .common import OPTIONS, add_parameters_arg, positive_float
+from .common import (
+    OPTIONS,
+    add_parameters_arg,
+    add_sensor_corrections_arg,
+    load_sensor_correction,
+    positive_float,
+)
 from .zenoh_links import LinkReporter, listening_endpoints
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -97,6 +103,7 @@ def _positive_int(text: str) -> int:
 
 def add_loop_args(p: argparse.ArgumentParser) -> None:
     add_parameters_arg(p)
+    add_sensor_corrections_arg(p)
     p.add_argument("--estimator", choices=ESTIMATORS, default="ukf",
                    help="ukf: the virtual sensor (default); none: the model alone, open loop")
     p.add_argument("--mcap", metavar="FILE.mcap", help="log inputs and outputs to MCAP")
@@ -403,6 +410,8 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     from bridges.sources import ZenohSource
 
     params = load_parameters(args.parameters)
+    correction = load_sensor_correction(args.parameters,
+                                        getattr(args, "sensor_corrections", "auto"))
     tracker = make_tracker(params, args.estimator)
     warm_up(tracker, params)
     config = zenoh_config(args, "twin")
@@ -422,7 +431,7 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
         cfg = LoopConfig(hold_timeout_s=args.hold_timeout_s, stale_after_s=args.stale_after_s,
                          shed_load=True, shed_lag_s=LIVE_SHED_LAG_S,
                          max_pending_blocks=LIVE_MAX_PENDING_BLOCKS)
-        loop = TwinLoop(tracker, sinks, cfg)
+        loop = TwinLoop(tracker, sinks, cfg, accel_correction=correction)
         line = status_line or StatusLine(label, args.status_line)
         links = LinkReporter(label, session, config)
         t_end = None if args.duration_s is None else time.monotonic() + args.duration_s

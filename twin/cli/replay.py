@@ -8,6 +8,7 @@ replayed as a batch (:mod:`twin.cli.batch`)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -18,7 +19,7 @@ from twin.params import load_parameters
 
 from . import CliError
 from .batch import add_batch_args, run_batch
-from .common import Progress, positive_float, print_json
+from .common import Progress, load_sensor_correction, positive_float, print_json
 from .live import (
     StopFlag,
     add_loop_args,
@@ -97,6 +98,8 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
 
     setup_logging(args.verbose)
     params = load_parameters(args.parameters)
+    correction = load_sensor_correction(args.parameters,
+                                        getattr(args, "sensor_corrections", "auto"))
     tracker = make_tracker(params, args.estimator)
     paths = _expand([args.file] if isinstance(args.file, str) else list(args.file))
     name = paths[0] if len(paths) == 1 else f"{len(paths)} pieces from {paths[0]}"
@@ -118,7 +121,8 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
     progress = Progress("twin replay", enabled=args.progress)
     stop = StopFlag().install()  # SIGTERM/SIGINT: stop, drain and finish the files
     try:
-        loop = TwinLoop(tracker, sinks, LoopConfig(hold_timeout_s=args.hold_timeout_s))
+        loop = TwinLoop(tracker, sinks, LoopConfig(hold_timeout_s=args.hold_timeout_s),
+                        accel_correction=correction)
 
         def on_status(_st) -> None:
             if loop.t_int_ns is not None:
@@ -133,6 +137,7 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
     d["file"] = paths[0] if len(paths) == 1 else paths
     d["sinks"] = sinks_report(own_sinks)
     d["estimator"] = args.estimator
+    d["sensor_correction"] = None if correction is None else dataclasses.asdict(correction)
     if stop.signum is not None:
         print(f"twin replay: stopped by signal {stop.signum}; the files are finished",
               file=sys.stderr)
@@ -159,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"twin replay: {name}: {d['duration_s']:.2f} s of data in "
           f"{d['wall_s']:.2f} s (x{d['realtime_factor']:.1f} real time while computing)")
     m = d["messages"]
+    if d["sensor_correction"] is not None:
+        print(f"  accelerometer corrections undone: {d['sensor_correction']}")
     print(f"  messages: {m['accepted']} accepted, {m['rejected']} rejected "
           f"{json.dumps(m['rejected_by_reason'])}; held blocks {d['held_blocks']}")
     if est:
