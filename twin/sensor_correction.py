@@ -94,6 +94,18 @@ class SensorCorrection:
                                  "sensor.rotation.pinion|gear, sensor.delay")
         return cls(tuple(gain), tuple(bias), tuple(rot), delay)
 
+    def describe(self) -> str:
+        """What is undone, in one line (only what differs from an ideal sensor)."""
+        parts = [f"gain {ch} {g:.6g}" for ch, g in zip(ACCEL_CHANNELS, self.gain, strict=True)
+                 if g != 1.0]
+        parts += [f"bias {ch} {b:.4g} m/s^2"
+                  for ch, b in zip(ACCEL_CHANNELS, self.bias_m_per_s2, strict=True) if b]
+        parts += [f"rotation {gear} {r:.4g} deg"
+                  for (gear, _, _), r in zip(_PAIRS, self.rotation_deg, strict=True) if r]
+        if self.delay_s:
+            parts.append(f"delay {self.delay_s * 1e6:.4g} us")
+        return ", ".join(parts) or "none"
+
     @property
     def is_identity(self) -> bool:
         return self == SensorCorrection()

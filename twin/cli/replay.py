@@ -163,9 +163,12 @@ def run(args: argparse.Namespace) -> int:
     name = d["file"] if isinstance(d["file"], str) else f"{len(d['file'])} pieces"
     print(f"twin replay: {name}: {d['duration_s']:.2f} s of data in "
           f"{d['wall_s']:.2f} s (x{d['realtime_factor']:.1f} real time while computing)")
-    m = d["messages"]
     if d["sensor_correction"] is not None:
-        print(f"  accelerometer corrections undone: {d['sensor_correction']}")
+        from twin.sensor_correction import SensorCorrection
+
+        undone = SensorCorrection(**d["sensor_correction"]).describe()
+        print(f"  accelerometer corrections undone (calibrated): {undone}")
+    m = d["messages"]
     print(f"  messages: {m['accepted']} accepted, {m['rejected']} rejected "
           f"{json.dumps(m['rejected_by_reason'])}; held blocks {d['held_blocks']}")
     if est:
