@@ -2,8 +2,10 @@
 uncertain parameters to a drive recorded while the bearing clearance was known (the
 commissioning workflow; method in twin/calibrate.py). The output is a parameter file for
 ``--parameters`` of ``twin run``, ``replay`` and ``demo`` holding the fitted values; beside it
-PARAMS.calibration.json (values with std, fit quality, residual spectrum bands) and
-PARAMS.residual.png (the residual spectrum against the measured one)."""
+PARAMS.calibration.json (values with std, fit quality, residual spectrum bands, and the
+fitted ``sensor_corrections`` that those commands undo on the accelerometer samples, see
+twin/sensor_correction.py) and PARAMS.residual.png (the residual spectrum against the
+measured one)."""
 
 from __future__ import annotations
 
