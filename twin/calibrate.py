@@ -26,6 +26,7 @@ the plant rattles in tooth separation and does not repeat, so commission at mode
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Iterable
@@ -171,6 +172,9 @@ class FitSettings:
     of the model runs of a 15-knob fit on the last digits)."""
     diff_step: float = 1e-3
     """Finite-difference step of the Jacobian in fit coordinates (0.1 % in a log factor)."""
+    multistart_fits: int = 2
+    """Fits run from the best-screened start vectors (:func:`start_grid`); 1 fits from the
+    best screened start only."""
 
 
 @dataclass
@@ -194,6 +198,8 @@ class CalibrationResult:
     measured: np.ndarray = field(repr=False)
     sample_rate_hz: float = 10000.0
     sensor: dict[str, float] = field(default_factory=dict)
+    multistart: dict = field(default_factory=dict)
+    """The starts screened and fitted, and each fit's final cost."""
 
     def summary(self) -> dict:
         """What ``twin calibrate --json`` prints."""
@@ -296,6 +302,43 @@ def sensor_corrections(knobs: list[Knob], coords: np.ndarray, sample_period_s: f
     return out
 
 
+def start_grid(knobs: list[Knob], max_points: int = 64) -> np.ndarray:
+    """Start vectors (rows) of the multi-start: every combination of the knobs' start
+    coordinates (:attr:`Knob.start_coordinates`), the default start first; beyond
+    ``max_points`` each knob's starts are varied alone, the others at their defaults."""
+    lists = [k.start_coordinates for k in knobs]
+    if math.prod(len(c) for c in lists) <= max_points:
+        return np.array(list(itertools.product(*lists)), dtype=np.float64)
+    x0 = [c[0] for c in lists]
+    rows = [x0] + [x0[:i] + [v] + x0[i + 1:] for i, c in enumerate(lists) for v in c[1:]]
+    return np.array(rows, dtype=np.float64)
+
+
+def _multistart_fit(obj: _Objective, knobs: list[Knob], cfg: FitSettings):
+    """least_squares from the best ``cfg.multistart_fits`` start vectors of :func:`start_grid`
+    by their cost (one model run each), keeping the lowest final cost. Screening first keeps
+    the cost near that of one fit while a start in the right basin (gravity a quarter turn
+    off, a STE amplitude 25 % off) is still found."""
+    grid = start_grid(knobs)
+    costs = np.array([0.5 * float(np.sum(obj(x) ** 2)) for x in grid]) if len(grid) > 1 \
+        else np.zeros(1)
+    order = np.argsort(costs, kind="stable")[:max(1, cfg.multistart_fits)]
+    lo = np.array([k.lower for k in knobs])
+    hi = np.array([k.upper for k in knobs])
+    best = None
+    finals = []
+    for i in order:
+        sol = least_squares(obj, grid[i], bounds=(lo, hi), method="trf", x_scale="jac",
+                            diff_step=cfg.diff_step, max_nfev=cfg.max_nfev,
+                            ftol=cfg.tolerance, xtol=cfg.tolerance)
+        finals.append(float(sol.cost))
+        if best is None or sol.cost < best.cost:
+            best, best_start = sol, grid[i]
+    record = {"screened": len(grid), "fitted_from": [grid[i].tolist() for i in order],
+              "final_costs": finals, "best_start": best_start.tolist()}
+    return best, record
+
+
 def check_clearance_um(clearance_um: float) -> float:
     """The known clearance in m, or CalibrationError if it is out of range."""
     if not (math.isfinite(clearance_um) and 0.0 <= clearance_um < MAX_CLEARANCE_UM):
@@ -312,12 +355,8 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
     base = base.replace(**{"bearing.clearance_m": clearance_m})
     obj = _Objective(base, drive, clearance_m, knobs, cfg)
     x0 = np.array([k.start for k in knobs], dtype=np.float64)
-    lo = np.array([k.lower for k in knobs])
-    hi = np.array([k.upper for k in knobs])
     nominal = obj.residual_matrix(x0)
-    sol = least_squares(obj, x0, bounds=(lo, hi), method="trf", x_scale="jac",
-                        diff_step=cfg.diff_step, max_nfev=cfg.max_nfev,
-                        ftol=cfg.tolerance, xtol=cfg.tolerance)
+    sol, multistart = _multistart_fit(obj, knobs, cfg)
     res = obj.residual_matrix(sol.x)
     m = int(obj.mask.sum())
     dof = max(1, m - len(knobs))
@@ -354,7 +393,8 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
         nominal_residual_rms_m_per_s2=_rms(np.where(obj.mask, nominal, np.nan)),
         log_likelihood=ll, iterations=int(sol.njev or sol.nfev), evaluations=obj.evaluations,
         wall_s=time.perf_counter() - wall0, status=str(sol.message), residual=res,
-        measured=obj.measured, sample_rate_hz=1.0 / drive.sample_period_s, sensor=sensor)
+        measured=obj.measured, sample_rate_hz=1.0 / drive.sample_period_s, sensor=sensor,
+        multistart=multistart)
 
 
 def calibration_record(result: CalibrationResult, drive_path: str, clearance_m: float,
@@ -378,5 +418,6 @@ def calibration_record(result: CalibrationResult, drive_path: str, clearance_m: 
         "model_evaluations": result.evaluations,
         "optimizer_status": result.status,
         "sensor_corrections": result.sensor,
+        "multistart": result.multistart,
         "residual_spectrum": result.spectrum_bands(),
     }

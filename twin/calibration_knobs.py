@@ -43,6 +43,15 @@ class Knob:
     start: float = 0.0
     """Start of the coordinate relative to the nominal (``add``) or ln factor (``log``)."""
     doc: str = ""
+    starts: tuple[float, ...] = ()
+    """Start coordinates the multi-start screens (twin.calibrate), ``start`` among them; empty:
+    ``start`` only. For knobs whose fit from the nominal is known to stop in a wrong basin."""
+    period: float | None = None
+    """Of a periodic knob (an angle): values are reported wrapped into [-period/2, period/2)."""
+
+    @property
+    def start_coordinates(self) -> tuple[float, ...]:
+        return self.starts or (self.start,)
 
 
 _LOG_BOUNDS = (math.log(0.2), math.log(5.0))
@@ -70,8 +79,9 @@ PHYSICAL_KNOBS: tuple[Knob, ...] = (
          "both dampings of the driven support, by one factor"),
     _log("gears.mesh_damping_ratio", ("gears.mesh_damping_ratio",), "1",
          "xi_m (Appendix B)"),
-    _log("gears.ste_amplitude", ("gears.ste_amplitude_m",), "m",
-         "e_a, the static transmission error amplitude (Eq. 26)"),
+    Knob("gears.ste_amplitude", "log", ("gears.ste_amplitude_m",), "m", 1.0, *_LOG_BOUNDS, 0.0,
+         "e_a, the static transmission error amplitude (Eq. 26)",
+         starts=(0.0, math.log(0.7), math.log(1.4))),
     Knob("gears.bore_radius", "log", ("gears.bore_radius_m",), "m", 1.0, math.log(0.5),
          math.log(1.6), 0.0, "r_int of the fillet-foundation term: sets the mesh stiffness "
          "(each new value recomputes the tooth-compliance tables, ~1 s)"),
@@ -79,8 +89,11 @@ PHYSICAL_KNOBS: tuple[Knob, ...] = (
          1e-6, 0.0, 1000.0, 1.0, "rho_p in um (fitted from 1 um: zero is a bound)"),
     Knob("gears.mass_eccentricity_gear", "add", ("gears.mass_eccentricity_gear_m",), "m",
          1e-6, 0.0, 1000.0, 1.0, "rho_g in um (fitted from 1 um: zero is a bound)"),
+    # a period and a half of room, so that no start sits on a bound; starts a quarter turn
+    # apart (the fit from the nominal alone can stop tens of degrees off, traded against K_b)
     Knob("loads.gravity_direction", "add", ("loads.gravity_direction_deg",), "deg",
-         1.0, -180.0, 180.0, 0.0, "direction of gravity in the x-y plane, degrees"),
+         1.0, -270.0, 270.0, 0.0, "direction of gravity in the x-y plane, degrees",
+         starts=(0.0, 90.0, 180.0, -90.0), period=360.0),
 )
 
 SENSOR_KNOBS: tuple[Knob, ...] = (
@@ -147,6 +160,13 @@ def _get(params: SystemParams, dotted: str) -> float:
     return float(getattr(getattr(params, group), name))
 
 
+def _wrapped(knob: Knob, value: float) -> float:
+    if knob.period is None:
+        return value
+    half = 0.5 * knob.period
+    return (value + half) % knob.period - half
+
+
 def apply_physical(base: SystemParams, knobs: list[Knob], coords: np.ndarray) -> SystemParams:
     """``base`` with the physical knobs set to ``coords`` (sensor knobs are skipped)."""
     changes: dict[str, float] = {}
@@ -156,7 +176,7 @@ def apply_physical(base: SystemParams, knobs: list[Knob], coords: np.ndarray) ->
             if knob.kind == "log":
                 changes[f] = nominal * math.exp(float(x))
             elif knob.kind == "add":
-                changes[f] = nominal + float(x) * knob.unit_scale
+                changes[f] = _wrapped(knob, nominal + float(x) * knob.unit_scale)
     return base.replace(**changes) if changes else base
 
 
@@ -167,7 +187,8 @@ def reported_value(base: SystemParams, knob: Knob, x: float, std_x: float
         v = _get(base, knob.fields[0]) * math.exp(x)
         return v, v * std_x
     if knob.kind == "add":
-        return _get(base, knob.fields[0]) + x * knob.unit_scale, std_x * knob.unit_scale
+        return (_wrapped(knob, _get(base, knob.fields[0]) + x * knob.unit_scale),
+                std_x * knob.unit_scale)
     if knob.name.startswith("sensor.gain"):
         return math.exp(x), math.exp(x) * std_x
     return x, std_x  # bias, rotation in deg, delay in sample periods (converted by the caller)

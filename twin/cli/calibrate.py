@@ -68,6 +68,9 @@ def add_parser(sub) -> None:
                    help="start-up left out of the fit (default 0.2 s)")
     p.add_argument("--max-evaluations", type=int, default=40,
                    help="bound on the optimiser's residual evaluations (default 40)")
+    p.add_argument("--multistart-fits", type=int, default=2, metavar="N",
+                   help="fits run from the N best of the screened start points (gravity "
+                        "direction a quarter turn apart, STE amplitude x0.7/x1/x1.4; default 2)")
     p.add_argument("--figure", action=argparse.BooleanOptionalAction, default=True,
                    help="write the residual spectrum as PNG next to --out (default on)")
     p.add_argument("--json", action="store_true", help="print the fit summary as JSON")
@@ -112,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
     knobs = resolve(_names_to_fit(args))
     if args.max_evaluations < 2:
         raise CliError("--max-evaluations must be at least 2")
+    if args.multistart_fits < 1:
+        raise CliError("--multistart-fits must be at least 1")
     base = load_parameters(args.parameters)
     check_output_path(args.out, "--out")
     if not os.path.isfile(args.file):
@@ -132,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
         source.close()
     settings = FitSettings(max_step_s=args.max_step_us * 1e-6, skip_s=args.skip_s,
                            presettle_s=EstimatorTuning().presettle_s,
-                           max_nfev=args.max_evaluations)
+                           max_nfev=args.max_evaluations,
+                           multistart_fits=args.multistart_fits)
     result = calibrate(drive, base, clearance_m, knobs, settings)
     record = calibration_record(result, args.file, clearance_m, [k.name for k in knobs])
     record["parameter_file"] = os.path.basename(args.out)
