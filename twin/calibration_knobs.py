@@ -81,7 +81,7 @@ PHYSICAL_KNOBS: tuple[Knob, ...] = (
          "xi_m (Appendix B)"),
     Knob("gears.ste_amplitude", "log", ("gears.ste_amplitude_m",), "m", 1.0, *_LOG_BOUNDS, 0.0,
          "e_a, the static transmission error amplitude (Eq. 26)",
-         starts=(0.0, math.log(0.7), math.log(1.4))),
+         starts=tuple(k * math.log(1.25) for k in (0, -1, 1, -2, 2))),
     Knob("gears.bore_radius", "log", ("gears.bore_radius_m",), "m", 1.0, math.log(0.5),
          math.log(1.6), 0.0, "r_int of the fillet-foundation term: sets the mesh stiffness "
          "(each new value recomputes the tooth-compliance tables, ~1 s)"),

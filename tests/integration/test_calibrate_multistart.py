@@ -22,16 +22,16 @@ def test_the_start_grid_combines_the_knobs_starts_default_first():
     knobs = resolve(["bearing.hertz_constant", "loads.gravity_direction",
                      "gears.ste_amplitude"])
     grid = start_grid(knobs)
-    assert grid.shape == (12, 3)
+    assert grid.shape == (20, 3)
     np.testing.assert_array_equal(grid[0], [0.0, 0.0, 0.0])
     assert set(grid[:, 1]) == {0.0, 90.0, 180.0, -90.0}
-    assert set(np.round(np.exp(grid[:, 2]), 12)) == {1.0, 0.7, 1.4}
+    assert set(np.round(np.exp(grid[:, 2]), 12)) == {0.64, 0.8, 1.0, 1.25, 1.5625}
     # every start inside the bounds, none on them
     lo, hi = [k.lower for k in knobs], [k.upper for k in knobs]
     assert np.all((grid > lo) & (grid < hi))
     # too many combinations: each knob's starts alone
     one_at_a_time = start_grid(knobs, max_points=8)
-    assert one_at_a_time.shape == (1 + 3 + 2, 3)
+    assert one_at_a_time.shape == (1 + 3 + 4, 3)
 
 
 def test_the_gravity_direction_is_reported_and_set_wrapped_into_one_turn():
