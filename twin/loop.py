@@ -27,6 +27,7 @@ too (:mod:`twin.admission`).
 
 Overload. The live loop drains its source always and, when it cannot keep up, reports
 ``behind`` and sheds blocks by the policy of :mod:`twin.overload`; a replay waits instead.
+:mod:`twin.loop_run` is the pump: it polls the source and drives the loop until done.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from .admission import LOOP_REASONS, SeqCounter, entry_fault
 from .epoch import Epoch
 from .loop_config import LoopConfig
 from .loop_report import CountersView, LoopCounters, LoopSummary
+from .loop_run import run_loop
 from .outbox import Outbox
 from .overload import blocks_to_shed, pace_state
 from .ports import (
@@ -398,66 +400,22 @@ class TwinLoop(CountersView):
         self.counters.sink_errors += 1
         self._once(f"sink:{type(sink).__name__}", "sink %s failed: %s", type(sink).__name__, exc)
 
-    # -- the loop -------------------------------------------------------------------------
+    # -- the loop (pumped by twin.loop_run) ----------------------------------------------
 
-    def _wants_input(self) -> bool:
-        """Poll always with ``shed_load``; else only below the queue bounds (back-pressure),
-        or when the oldest block still waits for the samples that cover it."""
-        ep, cfg = self.epoch, self.cfg
-        return (cfg.shed_load or not ep.pending
-                or (len(ep.pending) < cfg.max_pending_blocks
-                    and ep.pending_bytes < cfg.max_pending_bytes)
-                or not ep.head_covered())
-
-    def _poll(self, source: Source, now: float) -> int | None:
-        """Feed what the source has; the number of items, or None if it was not polled."""
-        got = None
-        for _ in range(self.cfg.max_polls if self.cfg.shed_load else 1):
-            if not self._wants_input():
-                # Silence is measured only while the loop listens: what waits in the source
-                # while it does not must neither hold blocks nor make the input stale.
-                self._last_input_wall = now
-                self._seen_wall = dict.fromkeys(self._seen_wall, now)
-                break
-            items = source.poll(self.cfg.poll_batch)
-            for item in items:
-                self.feed(item, now)
-            got = (got or 0) + len(items)
-            if len(items) < self.cfg.poll_batch:
-                break
-        return got
+    def restart_silence(self, now: float) -> None:
+        """The loop does not listen now (back-pressure): what waits in the source meanwhile
+        must neither hold blocks nor make the input stale, so silence is measured from ``now``."""
+        self._last_input_wall = now
+        self._seen_wall = dict.fromkeys(self._seen_wall, now)
 
     def run(self, source: Source, *, should_stop: Callable[[], bool] | None = None,
             stop_when_exhausted: bool = True,
             on_status: Callable[[Status], None] | None = None) -> LoopSummary:
-        """Poll ``source``, process, report, until it is exhausted or ``should_stop()``."""
+        """Poll ``source``, process, report, until it is exhausted or ``should_stop()``
+        (:func:`twin.loop_run.run_loop`)."""
         self._start_wall = self.clock()
-        try:
-            while True:
-                now = self.clock()
-                got = self._poll(source, now)
-                exhausted = source.exhausted
-                self.shed()
-                did = self.process(now, final=exhausted and not got)
-                # a plant's leave takes effect once the source was polled empty
-                self.settle(now, drained=got == 0)
-                st = self.tick(now)
-                if on_status is not None and st is not None:
-                    on_status(st)
-                if exhausted and not got and not self.epoch.pending and stop_when_exhausted:
-                    break
-                if should_stop is not None and should_stop():
-                    break
-                if not got and not did:
-                    time.sleep(self.cfg.idle_sleep_s)
-        finally:
-            self.process(self.clock(), final=True)
-            final = self.status(state=LoopState.STOPPED)
-            self.outbox.batch.statuses.append(final)
-            if on_status is not None:
-                on_status(final)
-            self.flush()
-        return self.summary(state=LoopState.STOPPED)
+        return run_loop(self, source, should_stop=should_stop,
+                        stop_when_exhausted=stop_when_exhausted, on_status=on_status)
 
     def summary(self, state: LoopState | None = None) -> LoopSummary:
         return LoopSummary.of(self.counters, self.outbox.latency,
