@@ -158,6 +158,45 @@ class SimulationResult(Columns):
         return self.simulated_s / self.wall_s if self.wall_s > 0 else math.inf
 
 
+def _check_clock(duration_s: float, settle_s: float, sample_rate_hz: float) -> None:
+    """A clear error for a span or a sample rate that is not finite and positive."""
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s must be positive, got {duration_s!r}")
+    if not (settle_s >= 0 and math.isfinite(settle_s)):
+        raise ValueError(f"settle_s must be non-negative, got {settle_s!r}")
+    if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
+        raise ValueError(f"sample_rate_hz must be positive, got {sample_rate_hz!r}")
+
+
+def _start_state(model: Model, drive: Drive, clearance: float,
+                 y0: np.ndarray | None) -> np.ndarray:
+    """A copy of ``y0``, or the static equilibrium under the drive's mean torques."""
+    if y0 is None:
+        return static_equilibrium(model, drive.input_torque_mean_Nm, drive.load_torque_mean_Nm,
+                                  clearance)
+    return np.array(y0, dtype=np.float64, copy=True)
+
+
+def _run_chunk(model: Model, y: np.ndarray, segs: np.ndarray, n: int, clearance: float,
+               h_max: float, t_end_s: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
+    """Integrate ``y`` in place over ``n`` segments; their outputs (aux, state, acc), the RK4
+    steps taken and the wall time of the integration."""
+    oa = np.empty((n, N_AUX))
+    os_ = np.empty((n, N_STATE))
+    oc = np.empty((n, 4))
+    t0 = time.perf_counter()
+    steps = run_segments(y, segs, model.P, model.comp_p, model.comp_g, clearance, h_max,
+                         oa, os_, oc)
+    wall = time.perf_counter() - t0
+    if not np.all(np.isfinite(y)):
+        raise FloatingPointError(
+            f"the integration diverged at t = {t_end_s:.6f} s "
+            f"(try a smaller --max-step; RK4 is stable below about 100 us)"
+        )
+    return oa, os_, oc, steps, wall
+
+
 def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float = 0.0,
              sample_rate_hz: float = 10000.0, clearance_m: float | None = None,
              max_step_s: float | None = None, y0: np.ndarray | None = None,
@@ -197,23 +236,14 @@ def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float =
     FloatingPointError
         When the integration diverges (a step too large).
     """
-    if not (duration_s > 0 and math.isfinite(duration_s)):
-        raise ValueError(f"duration_s must be positive, got {duration_s!r}")
-    if not (settle_s >= 0 and math.isfinite(settle_s)):
-        raise ValueError(f"settle_s must be non-negative, got {settle_s!r}")
-    if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
-        raise ValueError(f"sample_rate_hz must be positive, got {sample_rate_hz!r}")
+    _check_clock(duration_s, settle_s, sample_rate_hz)
     clearance = model.clearance_m if clearance_m is None else clearance_m
     h_max = model.solver.max_step_s if max_step_s is None else max_step_s
     dt = 1.0 / sample_rate_hz
     n_settle = int(round(settle_s * sample_rate_hz))
     n_keep = int(round(duration_s * sample_rate_hz))
     n_total = n_settle + n_keep
-    if y0 is None:
-        y = static_equilibrium(model, drive.input_torque_mean_Nm, drive.load_torque_mean_Nm,
-                               clearance)
-    else:
-        y = np.array(y0, dtype=np.float64, copy=True)
+    y = _start_state(model, drive, clearance, y0)
     aux = np.empty((n_keep, N_AUX))
     state = np.empty((n_keep, N_STATE))
     acc = np.empty((n_keep, 4))
@@ -225,18 +255,10 @@ def simulate(model: Model, drive: Drive, duration_s: float, *, settle_s: float =
     while done < n_total:
         n = min(chunk, n_total - done)
         segs, phi_end = segment_table(drive, done * dt, n, dt, phi)
-        oa = np.empty((n, N_AUX))
-        os_ = np.empty((n, N_STATE))
-        oc = np.empty((n, 4))
-        t0 = time.perf_counter()
-        steps += run_segments(y, segs, model.P, model.comp_p, model.comp_g, clearance, h_max,
-                              oa, os_, oc)
-        wall += time.perf_counter() - t0
-        if not np.all(np.isfinite(y)):
-            raise FloatingPointError(
-                f"the integration diverged at t = {(done + n) * dt:.6f} s "
-                f"(try a smaller --max-step; RK4 is stable below about 100 us)"
-            )
+        oa, os_, oc, n_steps, chunk_wall = _run_chunk(model, y, segs, n, clearance, h_max,
+                                                      (done + n) * dt)
+        steps += n_steps
+        wall += chunk_wall
         # keep the samples past the settling time
         lo = max(0, n_settle - done)
         if lo < n:
