@@ -38,6 +38,7 @@ import math
 import os
 import sys
 import types
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -60,6 +61,11 @@ from .common import (
 from .common import speed_rpm as speed_rpm_type
 from .sensor_args import SENSOR_FLAGS, add_sensor_model_args, sensor_model_from_args
 from .views import VIEW_RATE_HZ, GearFrame, log_gear_frames
+
+if TYPE_CHECKING:
+    from bridges.mcap_io import McapWriter
+    from twin.params import SystemParams
+    from twin.sensors import SensorModel
 
 PROFILES = ("constant", "runup", "steps")
 RAMP_FRACTIONS = (0.1, 0.9)
@@ -288,6 +294,30 @@ def drive_record(drive: Drive) -> str:
     }, indent=2, sort_keys=True)
 
 
+def _build_plant(args: argparse.Namespace, params: SystemParams, drive: Drive,
+                 sensor: SensorModel) -> Plant:
+    """The simulated plant of the command line; a bad setting is a one-line error."""
+    try:
+        return Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
+                     accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
+                     max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s,
+                     sensor_model=sensor)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _write_attachments(writer: McapWriter, params: SystemParams, drive_json: str,
+                       sensor: SensorModel) -> None:
+    """The recording's ground truth: parameters, drive and (if not ideal) sensor model."""
+    # creation time 0: nothing in the file depends on when it was written
+    writer.add_attachment("true_parameters.json", params.to_json(), create_time_ns=0)
+    writer.add_attachment("drive.json", drive_json, create_time_ns=0)
+    if not sensor.is_ideal:
+        writer.add_attachment("sensor_model.json",
+                              json.dumps(sensor.to_dict(), indent=2, sort_keys=True),
+                              create_time_ns=0)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.profile not in PROFILES:
         raise CliError(f"unknown profile {args.profile!r}: use one of {', '.join(PROFILES)}")
@@ -301,13 +331,7 @@ def run(args: argparse.Namespace) -> int:
     from bridges.mcap_io import McapWriter, install_signal_handlers, uninstall_signal_handlers
 
     sensor = sensor_model_from_args(args)
-    try:
-        plant = Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
-                      accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
-                      max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s,
-                      sensor_model=sensor)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    plant = _build_plant(args, params, drive, sensor)
     view = _GearView(plant)
     progress = Progress("twin record", enabled=args.progress)
     if args.rrd:
@@ -328,13 +352,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with McapWriter(args.out, metadata=metadata,
                         flush_interval_s=NO_TIMED_FLUSH_S) as writer:
-            # creation time 0: nothing in the file depends on when it was written
-            writer.add_attachment("true_parameters.json", params.to_json(), create_time_ns=0)
-            writer.add_attachment("drive.json", drive_json, create_time_ns=0)
-            if not sensor.is_ideal:
-                writer.add_attachment("sensor_model.json",
-                                      json.dumps(sensor.to_dict(), indent=2, sort_keys=True),
-                                      create_time_ns=0)
+            _write_attachments(writer, params, drive_json, sensor)
             for sample in stream:
                 if isinstance(sample, AccelBlock):
                     writer.write(sample, publish_time_ns=sample.t_end_ns)
