@@ -14,53 +14,15 @@ from dataclasses import dataclass, field
 from typing import Literal, get_args
 
 from . import limits
+from .validation import (
+    ParameterError,
+    check_number,
+    check_operating_point,
+    show_names,
+    show_value,
+)
 
-
-class ParameterError(ValueError):
-    """An invalid parameter: the message names the parameter and its allowed range."""
-
-
-def _show(value: object) -> str:
-    """A value for an error message: short, and never a traceback of its own."""
-    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
-        return "an integer of more than 30 digits"
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _names(names: list[str]) -> str:
-    """Up to five names for an error message, each shortened."""
-    shown = ", ".join(_show(n) for n in names[:5])
-    return shown + (f", ... ({len(names)} in all)" if len(names) > 5 else "")
-
-
-def check_number(name: str, value: float, lo: float | None = None, hi: float | None = None,
-                 lo_open: bool = True, hi_open: bool = True) -> None:
-    """Raise a one-line ParameterError unless ``value`` is a finite number in the range."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name} must be a number, got {_show(value)}")
-    try:
-        finite = math.isfinite(value)
-    except OverflowError:  # an int beyond any float
-        finite = False
-    if not finite:
-        raise ParameterError(f"{name} must be a finite number, got {_show(value)}")
-    if lo is not None and (value <= lo if lo_open else value < lo):
-        bound = "(" if lo_open else "["
-        upper = hi if hi is not None else "inf"
-        raise ParameterError(
-            f"{name} = {_show(value)} is out of range: allowed {bound}{lo}, {upper}"
-            f"{')' if hi_open else ']'}"
-        )
-    if hi is not None and (value >= hi if hi_open else value > hi):
-        bound = ")" if hi_open else "]"
-        raise ParameterError(
-            f"{name} = {_show(value)} is out of range: allowed {'(' if lo_open else '['}"
-            f"{lo if lo is not None else '-inf'}, {hi}{bound}"
-        )
-
-
-_check = check_number
+_check = check_number  # the short name the groups' checks use (and estimator_tuning imports)
 
 MeshDeflectionForm = Literal["mid_backlash", "eq25_as_printed"]
 MESH_DEFLECTION_FORMS: tuple[str, ...] = get_args(MeshDeflectionForm)
@@ -134,9 +96,9 @@ class GearPair:
         for name in ("teeth_pinion", "teeth_gear"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int):
-                raise ParameterError(f"{name} must be an integer, got {_show(v)}")
+                raise ParameterError(f"{name} must be an integer, got {show_value(v)}")
             if not 0 < v <= limits.MAX_TEETH:
-                raise ParameterError(f"{name} = {_show(v)} is out of range: allowed (0, "
+                raise ParameterError(f"{name} = {show_value(v)} is out of range: allowed (0, "
                                      f"{limits.MAX_TEETH}]")
         _check("addendum_coef", self.addendum_coef, 0.0, 2.0, hi_open=False)
         a0 = self.pressure_angle0_rad
@@ -168,7 +130,7 @@ class GearPair:
             _check(name, getattr(self, name), 0.0, limits.MAX_ECCENTRICITY_M, lo_open=False)
         if self.mesh_deflection_form not in MESH_DEFLECTION_FORMS:
             raise ParameterError(
-                f"mesh_deflection_form = {_show(self.mesh_deflection_form)} is out of range: "
+                f"mesh_deflection_form = {show_value(self.mesh_deflection_form)} is out of range: "
                 f"allowed {MESH_DEFLECTION_FORMS}"
             )
         r_f = self.root_radius_m("pinion"), self.root_radius_m("gear")
@@ -245,9 +207,9 @@ class BallBearing:
 
     def __post_init__(self) -> None:
         if isinstance(self.n_balls, bool) or not isinstance(self.n_balls, int):
-            raise ParameterError(f"n_balls must be an integer, got {_show(self.n_balls)}")
+            raise ParameterError(f"n_balls must be an integer, got {show_value(self.n_balls)}")
         if not 3 <= self.n_balls <= 64:
-            raise ParameterError(f"n_balls = {_show(self.n_balls)} is out of range: allowed "
+            raise ParameterError(f"n_balls = {show_value(self.n_balls)} is out of range: allowed "
                                  "[3, 64]")
         _check("inner_radius_m", self.inner_radius_m, 0.0)
         _check("outer_radius_m", self.outer_radius_m, self.inner_radius_m)
@@ -279,16 +241,6 @@ class LinearSupport:
         for f in dataclasses.fields(self):
             lo_open = f.name.startswith("stiffness")
             _check(f.name, getattr(self, f.name), 0.0, lo_open=lo_open)
-
-
-def check_operating_point(point: object) -> None:
-    """Validate speed_rpm and the four torque fields of a Loads or a Drive (twin.limits)."""
-    _check("speed_rpm", point.speed_rpm, 0.0, limits.MAX_SPEED_RPM, hi_open=False)
-    t_max = limits.MAX_TORQUE_ABS_NM
-    for name in ("input_torque_mean_Nm", "load_torque_mean_Nm"):
-        _check(name, getattr(point, name), -t_max, t_max)
-    for name in ("input_torque_amplitude_Nm", "load_torque_amplitude_Nm"):
-        _check(name, getattr(point, name), 0.0, t_max, lo_open=False)
 
 
 @dataclass(frozen=True)
@@ -421,7 +373,7 @@ class SystemParams:
         unknown = sorted(k for k in data
                          if k not in kinds and k != "name" and k not in _RETIRED_GROUPS)
         if unknown:
-            raise ParameterError(f"unknown parameter groups [{_names(unknown)}]: allowed "
+            raise ParameterError(f"unknown parameter groups [{show_names(unknown)}]: allowed "
                                  f"{sorted(kinds)} (and name)")
         name = data.get("name", "custom")
         if not isinstance(name, str):
@@ -438,7 +390,7 @@ class SystemParams:
             unknown_names = set(group) - known
             if unknown_names:
                 raise ParameterError(f"unknown parameters in {key}: "
-                                     f"[{_names(sorted(unknown_names))}]")
+                                     f"[{show_names(sorted(unknown_names))}]")
             try:
                 kwargs[key] = kind(**group)
             except TypeError as exc:  # e.g. a value a comparison cannot take
