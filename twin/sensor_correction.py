@@ -21,20 +21,28 @@ Samples that would land before data time 0 are dropped (they fall within the fir
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from .signals import ACCEL_CHANNELS, AccelBlock
 
-__all__ = ["SensorCorrection"]
+__all__ = ["SensorCorrection", "calibration_path"]
 
 GAIN_RANGE = (0.1, 10.0)
 """A gain outside this is not a mis-calibrated accelerometer but a wrong file."""
 MAX_BIAS_M_PER_S2 = 1e4
 MAX_DELAY_S = 0.1
 _PAIRS = (("pinion", "a_xp", "a_yp"), ("gear", "a_xg", "a_yg"))
+
+
+def calibration_path(parameters: str | os.PathLike[str]) -> str:
+    """The calibration's record beside a parameter file: PARAMS.calibration.json."""
+    root, _ = os.path.splitext(os.fspath(parameters))
+    return root + ".calibration.json"
 
 
 def _number(key: str, value: object, lo: float, hi: float) -> float:
@@ -105,6 +113,28 @@ class SensorCorrection:
         if self.delay_s:
             parts.append(f"delay {self.delay_s * 1e6:.4g} us")
         return ", ".join(parts) or "none"
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike[str]) -> SensorCorrection:
+        """From a JSON file holding a ``sensor_corrections`` object (a calibration record);
+        OSError or a one-line ValueError."""
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+        if not isinstance(data, dict) or not isinstance(data.get("sensor_corrections", {}),
+                                                        dict):
+            raise ValueError("expected a JSON object with a sensor_corrections object")
+        return cls.from_corrections(data.get("sensor_corrections", {}))
+
+    @classmethod
+    def for_parameters(cls, parameters: str) -> SensorCorrection | None:
+        """The corrections that go with ``--parameters``: those of PARAMS.calibration.json
+        beside a parameter file PARAMS.json (``twin calibrate`` writes both); None for a named
+        set, without that file, or when it corrects nothing."""
+        path = calibration_path(parameters)
+        if not (str(parameters).endswith(".json") and os.path.isfile(path)):
+            return None
+        correction = cls.from_file(path)
+        return None if correction.is_identity else correction
 
     @property
     def is_identity(self) -> bool:

@@ -22,7 +22,6 @@ from twin.params import load_parameters
 from . import CliError
 from .common import (
     add_parameters_arg,
-    calibration_path,
     check_output_path,
     positive_float,
     print_json,
@@ -100,6 +99,8 @@ def figure_path(out: str) -> str:
 
 def record_path(out: str) -> str:
     """The calibration's record beside the parameter file: PARAMS.calibration.json."""
+    from twin.sensor_correction import calibration_path
+
     return calibration_path(out)
 
 

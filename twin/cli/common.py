@@ -143,13 +143,6 @@ def add_parameters_arg(p: argparse.ArgumentParser) -> None:
                    help="named parameter set or a JSON file (default: song2025)")
 
 
-def calibration_path(parameters: str) -> str:
-    """The calibration's record beside a parameter file: PARAMS.calibration.json (written by
-    ``twin calibrate``; it carries ``sensor_corrections``)."""
-    root, _ = os.path.splitext(parameters)
-    return root + ".calibration.json"
-
-
 def add_sensor_corrections_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor-corrections", default="auto", metavar="auto|none|FILE.json",
                    help="accelerometer corrections (gain, bias, axis rotation, delay) undone "
@@ -162,23 +155,15 @@ def add_sensor_corrections_arg(p: argparse.ArgumentParser) -> None:
 def load_sensor_correction(parameters: str, choice: str = "auto"):
     """The :class:`twin.sensor_correction.SensorCorrection` that ``--sensor-corrections``
     names (None when there is none to apply); a bad file is a one-line CliError."""
-    from twin.sensor_correction import SensorCorrection
+    from twin.sensor_correction import SensorCorrection, calibration_path
 
     if choice == "none":
         return None
-    if choice == "auto":
-        path = calibration_path(parameters)
-        if not (parameters.endswith(".json") and os.path.isfile(path)):
-            return None
-    else:
-        path = choice
+    path = calibration_path(parameters) if choice == "auto" else choice
     try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-        if not isinstance(data, dict) or not isinstance(data.get("sensor_corrections", {}),
-                                                        dict):
-            raise ValueError("expected a JSON object with a sensor_corrections object")
-        correction = SensorCorrection.from_corrections(data.get("sensor_corrections", {}))
+        if choice == "auto":
+            return SensorCorrection.for_parameters(parameters)
+        correction = SensorCorrection.from_file(path)
     except (OSError, ValueError) as exc:
         raise CliError(f"--sensor-corrections {path}: {exc}") from None
     return None if correction.is_identity else correction

@@ -4,6 +4,7 @@ one-line errors."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -167,3 +168,20 @@ def test_the_loop_integrates_at_the_re_stamped_fractional_times():
     phi = w0 * (t_start - t_start[0]) + 0.5 * slope * (t_start**2 - t_start[0] ** 2)
     np.testing.assert_allclose(segs[:, SEG_PHI0], phi, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(segs[:, SEG_W0], w0 + slope * t_start, rtol=1e-12)
+
+
+def test_the_corrections_beside_a_parameter_file_are_found_and_bad_ones_named(tmp_path):
+    params = tmp_path / "calibrated.json"
+    params.write_text(song2025().to_json())
+    assert SensorCorrection.for_parameters(str(params)) is None  # no record beside it
+    assert SensorCorrection.for_parameters("song2025") is None
+    record = tmp_path / "calibrated.calibration.json"
+    record.write_text(json.dumps({"sensor_corrections": {"sensor.rotation.gear": 2.0}}))
+    corr = SensorCorrection.for_parameters(str(params))
+    assert corr is not None and corr.rotation_deg == (0.0, 2.0)
+    assert corr.describe() == "rotation gear 2 deg"
+    record.write_text(json.dumps({"sensor_corrections": {}}))  # corrects nothing
+    assert SensorCorrection.for_parameters(str(params)) is None
+    record.write_text(json.dumps({"sensor_corrections": [2.0]}))
+    with pytest.raises(ValueError, match="sensor_corrections object"):
+        SensorCorrection.for_parameters(str(params))
