@@ -103,7 +103,10 @@ SENSOR_KNOBS: tuple[Knob, ...] = (
                  f"rotation of the {gear}'s x-y sensor pair") for gear in ("pinion", "gear"))
     + tuple(Knob(f"sensor.bias.{ch}", "sensor", (), "m/s^2", 1.0, -1e3, 1e3, 0.0,
                  f"bias of channel {ch}") for ch in ACCEL_CHANNELS)
-    + (Knob("sensor.delay", "sensor", (), "s", 1.0, -5.0, 5.0, 0.0,
+    # a lead (negative delay) of up to half a sample: drive stamps a little late; more than
+    # that is a clock fault, and the twin can only undo leads below one sample period
+    # (twin.sensor_correction)
+    + (Knob("sensor.delay", "sensor", (), "s", 1.0, -0.5, 5.0, 0.0,
             "delay of the accelerometer samples, fitted in sample periods"),)
 )
 
