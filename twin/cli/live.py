@@ -412,6 +412,9 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     params = load_parameters(args.parameters)
     correction = load_sensor_correction(args.parameters,
                                         getattr(args, "sensor_corrections", "auto"))
+    if correction is not None and not OPTIONS.quiet:
+        print(f"{label}: undoing the calibrated accelerometer {correction.describe()}",
+              file=sys.stderr, flush=True)
     tracker = make_tracker(params, args.estimator)
     warm_up(tracker, params)
     config = zenoh_config(args, "twin")
