@@ -23,6 +23,7 @@ from . import CliError
 from .common import (
     add_parameters_arg,
     check_output_path,
+    load_sensor_correction,
     positive_float,
     print_json,
 )
@@ -120,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     if args.multistart_fits < 1:
         raise CliError("--multistart-fits must be at least 1")
     base = load_parameters(args.parameters)
+    prior = load_sensor_correction(args.parameters)
     check_output_path(args.out, "--out")
     if not os.path.isfile(args.file):
         raise CliError(f"no such file: {args.file}")
@@ -172,4 +174,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
     if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
         print("  warning: some parameters are not identifiable from this drive (std not finite)")
+    if prior is not None and not result.sensor:
+        print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
+              f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
+              "drive; fit the sensor.* knobs again with the others")
     return 0
