@@ -171,13 +171,16 @@ def replay(path: str, parameters: str) -> tuple[list, float]:
     from twin.cli.live import make_tracker
     from twin.loop import LoopConfig, TwinLoop
     from twin.params import load_parameters
+    from twin.sensor_correction import SensorCorrection
 
     params = load_parameters(parameters)
+    correction = SensorCorrection.for_parameters(parameters)  # as twin replay's "auto"
     sink = _Collect()
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        TwinLoop(make_tracker(params, "ukf"), [sink], LoopConfig()).run(McapSource(path))
+        TwinLoop(make_tracker(params, "ukf"), [sink], LoopConfig(),
+                 accel_correction=correction).run(McapSource(path))
     return sink.estimates, time.perf_counter() - t0
 
 

@@ -90,8 +90,8 @@ class _Collect:
         pass
 
 
-def replay(path: str, params: SystemParams | None = None, *, estimator: str = "ukf"
-           ) -> ReplayResult:
+def replay(path: str, params: SystemParams | None = None, *, estimator: str = "ukf",
+           sensor_corrections: str | None = None) -> ReplayResult:
     """Run the live twin's loop over a recorded drive (an MCAP file), as fast as possible.
 
     Parameters
@@ -102,6 +102,9 @@ def replay(path: str, params: SystemParams | None = None, *, estimator: str = "u
         The twin's parameter set; default :func:`twin.song2025`.
     estimator : {"ukf", "none"}
         The UKF virtual sensor, or the open-loop model.
+    sensor_corrections : str, optional
+        A calibration record (``PARAMS.calibration.json`` of ``twin calibrate``) whose sensor
+        corrections (gain, bias, axis turn, delay) are undone on the accelerometer blocks.
 
     Returns
     -------
@@ -120,11 +123,15 @@ def replay(path: str, params: SystemParams | None = None, *, estimator: str = "u
     from .cli.live import make_tracker
     from .loop import LoopConfig, TwinLoop
     from .parameter_sets import song2025
+    from .sensor_correction import SensorCorrection
 
     params = song2025() if params is None else params
     tracker = make_tracker(params, estimator)
+    correction = (None if sensor_corrections is None
+                  else SensorCorrection.from_file(sensor_corrections))
     sink = _Collect()
-    summary = TwinLoop(tracker, [sink], LoopConfig()).run(McapSource(path))
+    summary = TwinLoop(tracker, [sink], LoopConfig(),
+                       accel_correction=correction).run(McapSource(path))
     return ReplayResult(
         estimates=RecordColumns(sink.estimates, tuple(f.name for f in fields(Estimate))),
         states=RecordColumns(sink.states, tuple(f.name for f in fields(TwinState))),

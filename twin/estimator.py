@@ -329,7 +329,7 @@ class VirtualSensor:
         zw = (np.where(ok, block, 0.0) / sig).ravel()[mask]
         z, hz, e_perp = project_on_span(hw, zw, ukf.Wm)
         dof = z.size
-        ukf.update(z, R=np.eye(dof), hx=lambda _s: hz)
+        ukf.update(z, R=self._temper() * np.eye(dof), hx=lambda _s: hz)
         nis = float(ukf.y @ ukf.SI @ ukf.y)
         ratio = nis / dof
         cnt.updates += 1
@@ -361,6 +361,14 @@ class VirtualSensor:
         elif self.monitor.full and self.monitor.mean() > tu.nis_recover_ratio:
             # persistently far off although updates pass the gate: divergence
             self._recover()
+
+    def _temper(self) -> float:
+        """Factor on R after a reset: decays geometrically from ``startup_noise_inflation``
+        to 1 over ``startup_s`` (a progressive update, while the prior is far wider than the
+        unscented linearisation holds)."""
+        tu = self.tuning
+        left = 1.0 - self._count * self.sample_period_s / tu.startup_s if tu.startup_s else 0.0
+        return tu.startup_noise_inflation ** left if left > 0.0 else 1.0
 
     def _adapt_noise(self, e_perp: np.ndarray, ok: np.ndarray, mask: np.ndarray,
                      span_share: float) -> None:

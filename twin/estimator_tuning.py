@@ -41,6 +41,8 @@ class EstimatorTuning:
     the first updates astray; Merwe's symmetric points do not."""
     startup_s: float = 0.3
     """Data time after a reset on ``startup_sigma_points``."""
+    startup_noise_inflation: float = 1.0
+    """Factor on R at a reset, decaying geometrically to 1 over ``startup_s``."""
     merwe_alpha: float = 0.5
     merwe_beta: float = 2.0
     merwe_kappa: float = 0.0
@@ -156,7 +158,7 @@ class EstimatorTuning:
         _check("process_speed_exponent", self.process_speed_exponent, 0.0, 4.0, False, False)
         for name in ("position_scale_m", "velocity_scale_m_per_s", "clearance_prior_m",
                      "clearance_prior_std_m", "clearance_walk_per_sqrt_s",
-                     "accel_noise_std_m_per_s2", "noise_floor_m_per_s2",
+                     "accel_noise_std_m_per_s2", "noise_floor_m_per_s2", "startup_noise_inflation",
                      "clearance_model_std_m", "center_distance_model_std_m",
                      "process_accel_std_m_per_s2", "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",

@@ -26,7 +26,8 @@ from . import CliError
 
 # replay options that a batch passes on to each task (name in argparse, flag)
 _PASSED_OPTIONS = (("parameters", "--parameters"), ("estimator", "--estimator"),
-                   ("hold_timeout_s", "--hold-timeout-s"))
+                   ("hold_timeout_s", "--hold-timeout-s"),
+                   ("sensor_corrections", "--sensor-corrections"))
 
 
 def add_batch_args(p: argparse.ArgumentParser) -> None:
