@@ -99,6 +99,8 @@ class FilterCounters:
     samples_used: int = 0
     recoveries: int = 0
     numerical_failures: int = 0
+    contractions: int = 0
+    """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
     predict_wall_s: float = 0.0
     update_wall_s: float = 0.0
 
@@ -223,6 +225,7 @@ class VirtualSensor:
                          self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
+        self._contract(out)
         return out
 
     def _outputs(self, sigmas: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -265,8 +268,39 @@ class VirtualSensor:
         return next(k for k, f in self._filters.items() if f is self.ukf)
 
     def _symmetrise(self) -> None:
+        """P made symmetric and, where the unscented transform's negative central weight left
+        it indefinite (strongly nonlinear points), positive definite again: its negative
+        eigenvalues raised to a small floor."""
         p = self.ukf.P
-        self.ukf.P = 0.5 * (p + p.T)
+        p = 0.5 * (p + p.T)
+        try:
+            np.linalg.cholesky(p)
+        except np.linalg.LinAlgError:
+            if np.all(np.isfinite(p)):
+                w, v = np.linalg.eigh(p)
+                w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-12))
+                p = (v * w) @ v.T
+        self.ukf.P = p
+
+    def _contract(self, points: np.ndarray) -> None:
+        """Bound the spread of the propagated points' coordinates at ``max_position_std_m`` /
+        ``max_velocity_std_m_per_s`` (in place, about their mean): where the vibration is
+        chaotic (tooth rattle) a prior that no update narrows would grow without bound and
+        its points would leave the physical range. Done on the points, so that filterpy's
+        prior covariance and cross-covariances stay consistent."""
+        tu, ukf = self.tuning, self.ukf
+        if points.shape[0] != ukf.Wm.size:
+            return  # not the filter's own points (a lone state propagated)
+        mean = ukf.Wm @ points[:, :N_STATE]
+        dev = points[:, :N_STATE] - mean
+        std = np.sqrt(np.maximum(ukf.Wc @ (dev * dev), 1e-300))
+        cap = np.empty(N_STATE)
+        cap[:5] = tu.max_position_std_m / tu.position_scale_m
+        cap[5:] = tu.max_velocity_std_m_per_s / tu.velocity_scale_m_per_s
+        f = np.minimum(1.0, cap / std)
+        if np.any(f < 1.0):
+            points[:, :N_STATE] = mean + dev * f
+            self.counters.contractions += 1
 
     def _recover(self) -> None:
         """Distrust the estimate: re-inflate the covariance of everything, the logarithms'
@@ -334,10 +368,14 @@ class VirtualSensor:
         ratio = nis / dof
         cnt.updates += 1
         cnt.samples_used += m
-        self._adapt_noise(e_perp, ok, mask, dof / m)
+        if not self._recovering_left:
+            # the residual outside the span is noise unless the model has lost the plant
+            self._adapt_noise(e_perp, ok, mask, dof / m)
         finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
-        # while recovering the state is known to be far off: a gate would keep it there
-        gate = tu.nis_gate_ratio * (tu.recovery_gate_factor if self._recovering_left else 1.0)
+        # while starting or recovering the state is known to be far off: a gate would keep it
+        # there
+        lost = self._recovering_left > 0 or self._starting
+        gate = tu.nis_gate_ratio * (tu.recovery_gate_factor if lost else 1.0)
         if not finite or ratio > gate:
             # an outlier (or a filter gone astray): undo the update, keep the prior
             ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
@@ -361,6 +399,10 @@ class VirtualSensor:
         elif self.monitor.full and self.monitor.mean() > tu.nis_recover_ratio:
             # persistently far off although updates pass the gate: divergence
             self._recover()
+
+    @property
+    def _starting(self) -> bool:
+        return self._count * self.sample_period_s < self.tuning.startup_s
 
     def _temper(self) -> float:
         """Factor on R after a reset: decays geometrically from ``startup_noise_inflation``
@@ -386,8 +428,7 @@ class VirtualSensor:
     def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
         """Predict across ``segs``, update with all its samples; returns the posterior aux."""
         tu, cnt = self.tuning, self.counters
-        starting = self._count * self.sample_period_s < tu.startup_s
-        self._use_points(tu.startup_sigma_points if starting else tu.sigma_points)
+        self._use_points(tu.startup_sigma_points if self._starting else tu.sigma_points)
         t0 = time.perf_counter()
         predicted = self._predict(segs)
         t1 = time.perf_counter()

@@ -41,14 +41,24 @@ class EstimatorTuning:
     the first updates astray; Merwe's symmetric points do not."""
     startup_s: float = 0.3
     """Data time after a reset on ``startup_sigma_points``."""
-    startup_noise_inflation: float = 1.0
-    """Factor on R at a reset, decaying geometrically to 1 over ``startup_s``."""
+    startup_noise_inflation: float = 1e4
+    """Factor on R at a reset, decaying geometrically to 1 over ``startup_s`` (a tempered
+    start: the first updates, while the prior is far wider than the unscented linearisation
+    holds, only move the state part of the way; without it a 10 ms cycle at 3500 rpm
+    collapsed the clearance to 0.5 um within 50 ms)."""
     merwe_alpha: float = 0.5
-    merwe_beta: float = 2.0
+    merwe_beta: float = 2.5
+    """2.5 rather than the Gaussian 2: with alpha 0.5 the central covariance weight
+    1 - 1/alpha^2 + 1 - alpha^2 + beta is then positive (0.25), so that every predicted
+    covariance is positive semi-definite even where the points spread far beyond the
+    linear range (start-up, tooth rattle)."""
     merwe_kappa: float = 0.0
     update_every_samples: int = 40
     """Accelerometer samples per predict/update cycle; every sample of the cycle enters its
-    update (stacked, projected on the sigma points' span: see ``twin.estimator``)."""
+    update (stacked, projected on the sigma points' span: see ``twin.estimator``). 100 (one
+    cycle per 100-sample block) ran 1.5x faster end to end and as accurately at 0.1 m/s^2,
+    but with a 1.0 m/s^2 sensor it biased the clearance by 0.56 um after 1.5 s (2-sigma
+    coverage 0): kept at 40 until that is understood."""
     sigma_max_step_s: float = 50e-6
     """RK4 step of the sigma points (two per 10 kHz sample, plus the contact cuts). With every
     sample in the update the discretisation error is what limits the filter: at 100 us the
@@ -106,9 +116,13 @@ class EstimatorTuning:
     """Open-loop run of the start state under the first block's inputs; 0 disables it."""
     initial_position_std_m: float = 2e-5
     initial_velocity_std_m_per_s: float = 0.01
+    max_position_std_m: float = 50e-6
+    max_velocity_std_m_per_s: float = 0.5
+    """Bounds of the coordinates' stds (a gear centre's vibration at the mesh frequency
+    stays within tens of micrometres): see ``VirtualSensor._contract``."""
     nis_window_updates: int = 100
     """Updates in the windowed NIS ratio (NIS over its degrees of freedom: 1 when the filter is
-    consistent)."""
+    consistent). ``max_rejections`` and ``recovery_updates`` are counted in updates too."""
     nis_gate_ratio: float = 4.0
     """A single update whose NIS ratio exceeds this is rejected (chi-square with ~15 dof:
     p ~ 1e-7)."""
@@ -162,6 +176,7 @@ class EstimatorTuning:
                      "clearance_model_std_m", "center_distance_model_std_m",
                      "process_accel_std_m_per_s2", "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
+                     "max_position_std_m", "max_velocity_std_m_per_s",
                      "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
                      "recovery_gate_factor",
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
