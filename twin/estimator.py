@@ -20,41 +20,35 @@ noise only), done by filterpy's update on N values. The residual outside the spa
 state explains: its mean square estimates the sensor noise per channel (R adapts), and it
 enters the log-likelihood of the innovations (``log_likelihood``).
 
-Derived virtual sensors (centre distance Eq. 1, pressure angle Eq. 3, contact ratio Eq. 11,
-half backlash Eq. 27, mesh force, and the estimated parameters) are the unscented transform
-of the model's outputs through the posterior at every update.
-
-Safety: samples that are not finite, absurd, or stuck are not used (per sample and channel);
-an update whose NIS ratio exceeds a gate is undone; a windowed NIS ratio monitors consistency
-(``twin.estimator_health``); repeated rejections or a windowed ratio far off re-inflate the
-covariance of the coordinates, the clearance and the parameters (``recovering``).
+Derived virtual sensors (``twin.estimator_outputs``) are the unscented transform of the
+model's outputs through the posterior at every update. Safety (``twin.estimator_safety``,
+``twin.estimator_health``): unusable samples are skipped per sample and channel; an update
+whose NIS ratio exceeds a gate is undone; a windowed NIS ratio monitors consistency; repeated
+rejections or a windowed ratio far off re-inflate the covariance (``recovering``).
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
-from .estimator_health import Health, NisMonitor
+from .estimator_health import FilterCounters, Health, NisMonitor
 from .estimator_kernels import outputs_of_points
+from .estimator_outputs import estimate_record, weighted_moments
+from .estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .estimator_update import (
     adapt_noise_variance,
     consider_update,
+    prior_std,
     process_noise,
     project_on_span,
+    stacked_log_likelihood,
 )
 from .model import (
-    A_ALPHA,
-    A_B,
-    A_EPS,
-    A_F,
-    A_L,
     CM,
     KB,
     KXG,
@@ -72,7 +66,7 @@ from .signals import Estimate
 from .simulation import static_equilibrium
 from .tracking import TrackerOutput, settling_segments, twin_state_from
 
-__all__ = ["VirtualSensor", "EstimatorTuning", "Health", "BatchedUKF",
+__all__ = ["VirtualSensor", "EstimatorTuning", "FilterCounters", "Health", "BatchedUKF",
            "CachedSimplexSigmaPoints", "robust_sqrt", "I_THETA", "project_on_span"]
 
 DIM_Z = 4
@@ -87,22 +81,6 @@ thousands of steps a segment."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta)."""
-
-
-@dataclass
-class FilterCounters:
-    """What the filter did since the last reset (for status and benchmarks)."""
-
-    updates: int = 0
-    rejected_updates: int = 0
-    dead_channel_samples: int = 0
-    samples_used: int = 0
-    recoveries: int = 0
-    numerical_failures: int = 0
-    contractions: int = 0
-    """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
-    predict_wall_s: float = 0.0
-    update_wall_s: float = 0.0
 
 
 class VirtualSensor:
@@ -162,14 +140,7 @@ class VirtualSensor:
 
     def prior_std(self) -> np.ndarray:
         """Prior std of every state (scaled coordinates, then the logarithms)."""
-        tu = self.tuning
-        d = np.empty(self.dim_x)
-        d[:5] = tu.initial_position_std_m / tu.position_scale_m
-        d[5:10] = tu.initial_velocity_std_m_per_s / tu.velocity_scale_m_per_s
-        d[I_THETA] = tu.clearance_prior_std_m / tu.clearance_prior_m
-        for name, i in self.parameter_index.items():
-            d[i] = getattr(tu, f"{name}_ln_std")
-        return d
+        return prior_std(self.tuning, self.dim_x, self.parameter_index)
 
     def initial_covariance(self) -> np.ndarray:
         return np.diag(self.prior_std() ** 2)
@@ -246,14 +217,6 @@ class VirtualSensor:
                  for name, i in self.parameter_index.items()}
         return process_noise(self.tuning, self.dim_x, walks, dt, speed_rad_s)
 
-    def _usable(self, block: np.ndarray) -> np.ndarray:
-        """Per sample and channel: finite, plausible, and the channel not stuck."""
-        ok = np.isfinite(block) & (np.abs(block) < self.tuning.accel_limit_m_per_s2)
-        if block.shape[0] >= 2:
-            # a live, noisy sensor never repeats itself bit for bit across a cycle
-            ok &= ~np.all(block == block[-1], axis=0)[None, :]
-        return ok
-
     def _use_points(self, kind: str) -> None:
         """Switch to the filter of another sigma-point set, carrying the state over."""
         new, old = self._filters[kind], self.ukf
@@ -268,50 +231,25 @@ class VirtualSensor:
         return next(k for k, f in self._filters.items() if f is self.ukf)
 
     def _symmetrise(self) -> None:
-        """P made symmetric and, where the unscented transform's negative central weight left
-        it indefinite (strongly nonlinear points), positive definite again: its negative
-        eigenvalues raised to a small floor."""
-        p = self.ukf.P
-        p = 0.5 * (p + p.T)
-        try:
-            np.linalg.cholesky(p)
-        except np.linalg.LinAlgError:
-            if np.all(np.isfinite(p)):
-                w, v = np.linalg.eigh(p)
-                w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-12))
-                p = (v * w) @ v.T
-        self.ukf.P = p
+        self.ukf.P = symmetric_positive(self.ukf.P)
 
     def _contract(self, points: np.ndarray) -> None:
-        """Bound the spread of the propagated points' coordinates at ``max_position_std_m`` /
-        ``max_velocity_std_m_per_s`` (in place, about their mean): where the vibration is
-        chaotic (tooth rattle) a prior that no update narrows would grow without bound and
-        its points would leave the physical range. Done on the points, so that filterpy's
-        prior covariance and cross-covariances stay consistent."""
+        """Bound the propagated points' spread (``estimator_safety.contract_points``)."""
         tu, ukf = self.tuning, self.ukf
         if points.shape[0] != ukf.Wm.size:
             return  # not the filter's own points (a lone state propagated)
-        mean = ukf.Wm @ points[:, :N_STATE]
-        dev = points[:, :N_STATE] - mean
-        std = np.sqrt(np.maximum(ukf.Wc @ (dev * dev), 1e-300))
-        cap = np.empty(N_STATE)
-        cap[:5] = tu.max_position_std_m / tu.position_scale_m
-        cap[5:] = tu.max_velocity_std_m_per_s / tu.velocity_scale_m_per_s
-        f = np.minimum(1.0, cap / std)
-        if np.any(f < 1.0):
-            points[:, :N_STATE] = mean + dev * f
+        cap = np.concatenate((np.full(5, tu.max_position_std_m / tu.position_scale_m),
+                              np.full(5, tu.max_velocity_std_m_per_s
+                                      / tu.velocity_scale_m_per_s)))
+        if contract_points(points, ukf.Wm, ukf.Wc, cap):
             self.counters.contractions += 1
 
     def _recover(self) -> None:
         """Distrust the estimate: re-inflate the covariance of everything, the logarithms'
         variances capped at their priors (the data may have been misread for a while)."""
         tu, ukf = self.tuning, self.ukf
-        var = np.diag(ukf.P).copy()
-        new = var * tu.recovery_inflation
-        prior = self.prior_std()[I_THETA:] ** 2
-        new[I_THETA:] = np.minimum(new[I_THETA:], np.maximum(prior, var[I_THETA:]))
-        f = np.sqrt(new / np.maximum(var, 1e-300))
-        ukf.P = ukf.P * np.outer(f, f)
+        ukf.P = reinflated(ukf.P, tu.recovery_inflation, I_THETA,
+                           self.prior_std()[I_THETA:] ** 2)
         self._recovering_left = tu.recovery_updates
         self._rejected_in_a_row = 0
         self.monitor.clear()
@@ -319,7 +257,7 @@ class VirtualSensor:
 
     def _predict(self, segs: np.ndarray) -> bool:
         """The prior across ``segs``; False after a numerical failure (then re-inflated)."""
-        ukf, tu = self.ukf, self.tuning
+        ukf = self.ukf
         dt = float(segs[:, SEG_H].sum())
         x_keep, p_keep = ukf.x.copy(), ukf.P.copy()
         try:
@@ -334,14 +272,7 @@ class VirtualSensor:
             # start again from the last good posterior, propagated alone, with a wide P
             self.counters.numerical_failures += 1
             ukf.points_fn.hold(None)
-            ys = np.ascontiguousarray(x_keep[None, :N_STATE] * self.scale)
-            acc = np.empty((1, segs.shape[0], 4))
-            step = tu.reference_max_step_s or tu.sigma_max_step_s
-            propagate_points(ys, self.constants_of(x_keep[None, :]),
-                             self.clearances_of(x_keep[None, I_THETA]), segs,
-                             self.model.comp_p, self.model.comp_g, step, ys[0].copy(),
-                             self.model.P, 0.0, 0.0, acc)
-            x_keep[:N_STATE] = ys[0] / self.scale
+            self._advance_alone(x_keep, segs)
             ukf.x, ukf.P = x_keep, p_keep
             self._recover()
             ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
@@ -350,7 +281,7 @@ class VirtualSensor:
     def _update(self, block: np.ndarray) -> None:
         """Every usable sample of the cycle, projected on the points' span (see module)."""
         ukf, tu, cnt = self.ukf, self.tuning, self.counters
-        ok = self._usable(block)
+        ok = usable_samples(block, tu.accel_limit_m_per_s2)
         cnt.dead_channel_samples += int(np.sum(~ok[-1]))
         mask = ok.ravel()
         m = int(mask.sum())
@@ -390,10 +321,7 @@ class VirtualSensor:
             self._rejected_in_a_row = 0
             self.monitor.add(ratio)
             self._symmetrise()
-            _, logdet = np.linalg.slogdet(ukf.S)
-            entries = np.log(np.broadcast_to(self.noise_var, ok.shape)[ok]).sum()
-            self.log_likelihood -= 0.5 * (nis + float(e_perp @ e_perp) + logdet + entries
-                                          + m * math.log(2.0 * math.pi))
+            self.log_likelihood += stacked_log_likelihood(nis, e_perp, ukf.S, self.noise_var, ok)
         if self._recovering_left > 0:
             self._recovering_left -= 1
         elif self.monitor.full and self.monitor.mean() > tu.nis_recover_ratio:
@@ -465,39 +393,24 @@ class VirtualSensor:
         for name, i in self.parameter_index.items():
             v = self.model.P[PARAMETER_COLUMNS[name][0]] * np.exp(
                 np.clip(pts[:, i], -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
-            mean = float(ukf.Wm @ v)
-            out[name] = (mean, float(np.sqrt(max(ukf.Wc @ (v - mean) ** 2, 0.0))))
+            mean, std = weighted_moments(v[:, None], ukf.Wm, ukf.Wc)
+            out[name] = (float(mean[0]), float(std[0]))
         return out
 
     def _derived(self, seg: np.ndarray, t_ns: int) -> np.ndarray:
         """Unscented transform of the model's outputs (and the clearance) through (x, P)."""
-        ukf = self.ukf
+        ukf, tu = self.ukf, self.tuning
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         _, aux = self._outputs(pts, seg)
         vals = np.column_stack((aux, self.clearances_of(pts[:, I_THETA])))
-        mean = ukf.Wm @ vals
-        std = np.sqrt(np.maximum(ukf.Wc @ (vals - mean) ** 2, 0.0))
-        n = N_AUX
-        std[n] = math.hypot(std[n], self.tuning.clearance_model_std_m)
-        std[A_L] = math.hypot(std[A_L], self.tuning.center_distance_model_std_m)
-        params = self.parameter_estimates()
-        kb = params.get("hertz_constant", (None, None))
-        ks = params.get("support_stiffness", (None, None))
-        self.last_estimate = Estimate(
-            t_ns=int(t_ns),
-            center_distance_m=float(mean[A_L]), center_distance_std_m=float(std[A_L]),
-            bearing_clearance_m=float(mean[n]), bearing_clearance_std_m=float(std[n]),
-            pressure_angle_rad=float(mean[A_ALPHA]), pressure_angle_std_rad=float(std[A_ALPHA]),
-            contact_ratio=float(mean[A_EPS]), contact_ratio_std=float(std[A_EPS]),
-            half_backlash_m=float(mean[A_B]), half_backlash_std_m=float(std[A_B]),
-            mesh_force_N=float(mean[A_F]), mesh_force_std_N=float(std[A_F]),
-            nis=float(self.monitor.mean()),
-            health=self.health().value,
-            hertz_constant_N_per_m1p5=kb[0], hertz_constant_std_N_per_m1p5=kb[1],
-            support_stiffness_N_per_m=ks[0], support_stiffness_std_N_per_m=ks[1],
-            accel_noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())),
-        )
-        return mean[:n]
+        mean, std = weighted_moments(vals, ukf.Wm, ukf.Wc)
+        self.last_estimate = estimate_record(
+            t_ns, mean, std, self.parameter_estimates(),
+            clearance_model_std_m=tu.clearance_model_std_m,
+            center_distance_model_std_m=tu.center_distance_model_std_m,
+            nis=self.monitor.mean(), health=self.health().value,
+            noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())))
+        return mean[:N_AUX]
 
     @property
     def state(self) -> np.ndarray:
@@ -508,17 +421,19 @@ class VirtualSensor:
     def clearance_m(self) -> float:
         return float(self.clearances_of(self.ukf.x[I_THETA:I_THETA + 1])[0])
 
+    def _advance_alone(self, x: np.ndarray, segs: np.ndarray) -> None:
+        """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at the
+        fine step, with its own clearance and parameters."""
+        tu, m = self.tuning, self.model
+        ys = np.ascontiguousarray(x[None, :N_STATE] * self.scale)
+        propagate_points(ys, self.constants_of(x[None, :]), self.clearances_of(x[None, I_THETA]),
+                         segs, m.comp_p, m.comp_g, tu.reference_max_step_s or tu.sigma_max_step_s,
+                         ys[0].copy(), m.P, 0.0, 0.0, np.empty((1, segs.shape[0], 4)))
+        x[:N_STATE] = ys[0] / self.scale
+
     def _presettle(self, seg: np.ndarray) -> None:
         """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
-        tu, m = self.tuning, self.model
-        segs = settling_segments(seg, tu.presettle_s)
-        ys = np.ascontiguousarray(self.state[None, :])
-        x = self.ukf.x[None, :]
-        step = tu.reference_max_step_s or tu.sigma_max_step_s
-        propagate_points(ys, self.constants_of(x), self.clearances_of(x[:, I_THETA]), segs,
-                         m.comp_p, m.comp_g, step, ys[0].copy(), m.P, 0.0, 0.0,
-                         np.empty((1, segs.shape[0], 4)))
-        self.ukf.x[:N_STATE] = ys[0] / self.scale
+        self._advance_alone(self.ukf.x, settling_segments(seg, self.tuning.presettle_s))
 
     # -- the Tracker protocol ------------------------------------------------------------------
 

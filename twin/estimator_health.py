@@ -11,6 +11,7 @@ that cannot follow the gearbox does.
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 from enum import StrEnum
 
 
@@ -56,3 +57,19 @@ class NisMonitor:
         if not self._values:
             return self.last
         return max(self._sum, 0.0) / len(self._values)
+
+
+@dataclass
+class FilterCounters:
+    """What the filter did since the last reset (for status and benchmarks)."""
+
+    updates: int = 0
+    rejected_updates: int = 0
+    dead_channel_samples: int = 0
+    samples_used: int = 0
+    recoveries: int = 0
+    numerical_failures: int = 0
+    contractions: int = 0
+    """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
+    predict_wall_s: float = 0.0
+    update_wall_s: float = 0.0

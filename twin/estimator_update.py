@@ -92,3 +92,26 @@ def process_noise(tu: EstimatorTuning, dim_x: int, walks: dict[int, float], dt: 
     for i, walk in walks.items():
         q[i, i] = walk ** 2 * dt
     return q
+
+
+def stacked_log_likelihood(nis: float, e_perp: np.ndarray, s: np.ndarray,
+                           noise_var: np.ndarray, ok: np.ndarray) -> float:
+    """Gaussian log-likelihood of one cycle's stacked innovations: the NIS on the span
+    (innovation covariance ``s``) plus the whitened residual outside it, with the
+    determinant of the per-channel noise variances of the ``ok`` samples."""
+    _, logdet = np.linalg.slogdet(s)
+    entries = float(np.log(np.broadcast_to(noise_var, ok.shape)[ok]).sum())
+    m = int(ok.sum())
+    return -0.5 * (nis + float(e_perp @ e_perp) + logdet + entries + m * math.log(2.0 * math.pi))
+
+
+def prior_std(tu: EstimatorTuning, dim_x: int, parameter_index: dict[str, int]) -> np.ndarray:
+    """Prior std of every state of the filter: scaled coordinates, ln c, then the
+    logarithms of the uncertain parameters at ``parameter_index``."""
+    d = np.empty(dim_x)
+    d[:5] = tu.initial_position_std_m / tu.position_scale_m
+    d[5:10] = tu.initial_velocity_std_m_per_s / tu.velocity_scale_m_per_s
+    d[10] = tu.clearance_prior_std_m / tu.clearance_prior_m
+    for name, i in parameter_index.items():
+        d[i] = getattr(tu, f"{name}_ln_std")
+    return d

@@ -1,0 +1,65 @@
+"""Keeping the UKF's numbers physical (pure functions, for ``twin.estimator``): usable
+samples, a positive definite covariance, a bounded spread of the propagated points, and the
+re-inflation of a filter that has lost the plant."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def usable_samples(block: np.ndarray, limit: float) -> np.ndarray:
+    """Per sample and channel: finite, below ``limit`` in magnitude, and the channel not
+    stuck (a live, noisy sensor never repeats itself bit for bit across a cycle)."""
+    ok = np.isfinite(block) & (np.abs(block) < limit)
+    if block.shape[0] >= 2:
+        ok &= ~np.all(block == block[-1], axis=0)[None, :]
+    return ok
+
+
+def symmetric_positive(p: np.ndarray) -> np.ndarray:
+    """``p`` made symmetric and, where the unscented transform left it indefinite (points
+    spread far beyond the linear range), positive definite: its negative eigenvalues raised
+    to a small floor."""
+    p = 0.5 * (p + p.T)
+    try:
+        np.linalg.cholesky(p)
+    except np.linalg.LinAlgError:
+        if np.all(np.isfinite(p)):
+            w, v = np.linalg.eigh(p)
+            w = np.maximum(w, 1e-12 * max(float(w.max()), 1e-12))
+            p = (v * w) @ v.T
+    return p
+
+
+def contract_points(points: np.ndarray, wm: np.ndarray, wc: np.ndarray,
+                    max_std: np.ndarray) -> bool:
+    """Bound the weighted std of the first ``max_std.size`` columns of ``points`` at
+    ``max_std``, shrinking each column's deviations about its mean (in place); True when
+    any column was shrunk.
+
+    Where the vibration is chaotic (tooth rattle) a prior that no update narrows would grow
+    without bound and its points would leave the physical range; done on the points, so
+    that filterpy's prior covariance and cross-covariances stay consistent.
+    """
+    n = max_std.size
+    mean = wm @ points[:, :n]
+    dev = points[:, :n] - mean
+    std = np.sqrt(np.maximum(wc @ (dev * dev), 1e-300))
+    f = np.minimum(1.0, max_std / std)
+    if np.all(f >= 1.0):
+        return False
+    points[:, :n] = mean + dev * f
+    return True
+
+
+def reinflated(p: np.ndarray, factor: float, first_capped: int,
+               prior_var: np.ndarray) -> np.ndarray:
+    """``p`` with every variance times ``factor``, correlations kept; from index
+    ``first_capped`` on (the logarithms) capped at the larger of ``prior_var`` and the
+    current variance."""
+    var = np.diag(p).copy()
+    new = var * factor
+    new[first_capped:] = np.minimum(new[first_capped:],
+                                    np.maximum(prior_var, var[first_capped:]))
+    f = np.sqrt(new / np.maximum(var, 1e-300))
+    return p * np.outer(f, f)
