@@ -1,5 +1,6 @@
-"""What the live commands (``run``, ``plant``, ``replay``, ``demo``) share: Zenoh arguments and
-sessions, the tracker, the file sinks, signal handling and the live status line."""
+"""What the live commands (``run``, ``plant``, ``replay``, ``demo``) share: the tracker, the
+file sinks, signal handling and the live status line (Zenoh arguments and sessions are in
+``twin.cli.zenoh_links``)."""
 
 from __future__ import annotations
 
@@ -26,10 +27,13 @@ from .common import (
     load_sensor_correction,
     positive_float,
 )
-from .zenoh_links import LinkReporter, listening_endpoints
+from .zenoh_links import (
+    LinkReporter,
+    listening_endpoints,
+    open_session,
+    zenoh_config,
+)
 
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-"""Where ``twin run`` listens and ``twin plant`` connects when told nothing (loopback)."""
 ESTIMATORS = ("ukf", "none")
 LIVE_SHED_LAG_S = 8.0
 """Backlog (data s) above which the live twin sheds blocks."""
@@ -38,57 +42,6 @@ LIVE_MAX_PENDING_BLOCKS = 1000
 
 
 # --------------------------------------------------------------------------- shared arguments
-
-
-def add_zenoh_args(p: argparse.ArgumentParser, role: str) -> None:
-    p.add_argument("--prefix", default="gearbox/demo",
-                   help="Zenoh key prefix (default gearbox/demo)")
-    p.add_argument("--zenoh-config", metavar="FILE",
-                   help="Zenoh config file (JSON5): routers, TLS, authentication, access "
-                        "control (examples in docs/zenoh/); replaces the isolated loopback "
-                        "default")
-    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="connect to this Zenoh endpoint (repeatable)"
-                        + (f"; default {DEFAULT_ENDPOINT} unless --listen is given"
-                           if role == "plant" else ""))
-    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="listen on this Zenoh endpoint (repeatable)"
-                        + (f"; default {DEFAULT_ENDPOINT} unless --connect is given"
-                           if role == "twin" else ""))
-    p.add_argument("--mode", choices=("peer", "client"), default=None,
-                   help="Zenoh session mode (default peer; client to go through a router)")
-
-
-def zenoh_config(args: argparse.Namespace, role: str):
-    """The session config: isolated on loopback unless a config file or endpoints say more."""
-    from bridges import codec
-    from bridges import zenoh_io as bz
-
-    try:
-        codec.validate_prefix(args.prefix)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
-    connect, listen = list(args.connect), list(args.listen)
-    if args.zenoh_config is None and not connect and not listen:
-        (listen if role == "twin" else connect).append(DEFAULT_ENDPOINT)
-    try:
-        return bz.make_config(args.zenoh_config, connect=connect, listen=listen, mode=args.mode)
-    except Exception as exc:  # zenoh raises its own error types for bad files
-        raise CliError(f"bad Zenoh configuration: {exc}") from None
-
-
-def open_session(config):
-    """Open the session, with Zenoh's log turned on first (once per process) so that refused
-    connections can be explained (:mod:`bridges.zenoh_log`) and ``RUST_LOG`` works."""
-    import zenoh
-
-    from bridges import zenoh_log
-
-    zenoh_log.start(capture=OPTIONS.capture_zenoh_log, verbose=OPTIONS.verbose)
-    try:
-        return zenoh.open(config)
-    except Exception as exc:  # e.g. the listen port is taken
-        raise CliError(f"cannot open the Zenoh session: {exc}") from None
 
 
 def _positive_int(text: str) -> int:

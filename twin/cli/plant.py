@@ -24,9 +24,9 @@ from . import CliError
 from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
 from .common import speedup as speedup_type
-from .live import StopFlag, add_zenoh_args, open_session, zenoh_config
+from .live import StopFlag
 from .sensor_args import add_sensor_model_args, sensor_model_from_args
-from .zenoh_links import unreachable_reason
+from .zenoh_links import add_zenoh_args, open_session, unreachable_reason, zenoh_config
 
 PROFILES = ("constant", "runup", "steps")
 

@@ -16,16 +16,15 @@ from .common import (
     print_json,
 )
 from .live import (
-    DEFAULT_ENDPOINT,
     LiveSession,
     StopFlag,
     add_loop_args,
-    add_zenoh_args,
     run_live,
     setup_logging,
     sinks_report,
 )
 from .summary import summary_dict
+from .zenoh_links import DEFAULT_ENDPOINT, add_zenoh_args
 
 STATE_RATE_HZ = (0.01, 10_000.0)
 """Bounds of --state-rate-hz (the fleet file's maximum too). Above the twin's own rate (one

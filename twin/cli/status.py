@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 
 from . import CliError
 from .common import positive_float, to_jsonable
-from .live import add_zenoh_args, open_session, zenoh_config
+from .zenoh_links import add_zenoh_args, open_session, zenoh_config
 
 ROOT = "gearbox"
 

@@ -1,12 +1,71 @@
-"""What a live command says about its Zenoh links: where it listens, and why nobody is on
-the other side (from the session's state and from Zenoh's log, see :mod:`bridges.zenoh_log`)."""
+"""Zenoh for the live commands: their arguments and sessions, and what they say about their
+links: where they listen, and why nobody is on the other side (from the session's state and
+from Zenoh's log, see :mod:`bridges.zenoh_log`)."""
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
 import time
+
+from . import CliError
+from .common import OPTIONS
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+"""Where ``twin run`` listens and ``twin plant`` connects when told nothing (loopback)."""
+
+
+def add_zenoh_args(p: argparse.ArgumentParser, role: str) -> None:
+    p.add_argument("--prefix", default="gearbox/demo",
+                   help="Zenoh key prefix (default gearbox/demo)")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="Zenoh config file (JSON5): routers, TLS, authentication, access "
+                        "control (examples in docs/zenoh/); replaces the isolated loopback "
+                        "default")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="connect to this Zenoh endpoint (repeatable)"
+                        + (f"; default {DEFAULT_ENDPOINT} unless --listen is given"
+                           if role == "plant" else ""))
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="listen on this Zenoh endpoint (repeatable)"
+                        + (f"; default {DEFAULT_ENDPOINT} unless --connect is given"
+                           if role == "twin" else ""))
+    p.add_argument("--mode", choices=("peer", "client"), default=None,
+                   help="Zenoh session mode (default peer; client to go through a router)")
+
+
+def zenoh_config(args: argparse.Namespace, role: str):
+    """The session config: isolated on loopback unless a config file or endpoints say more."""
+    from bridges import codec
+    from bridges import zenoh_io as bz
+
+    try:
+        codec.validate_prefix(args.prefix)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    connect, listen = list(args.connect), list(args.listen)
+    if args.zenoh_config is None and not connect and not listen:
+        (listen if role == "twin" else connect).append(DEFAULT_ENDPOINT)
+    try:
+        return bz.make_config(args.zenoh_config, connect=connect, listen=listen, mode=args.mode)
+    except Exception as exc:  # zenoh raises its own error types for bad files
+        raise CliError(f"bad Zenoh configuration: {exc}") from None
+
+
+def open_session(config):
+    """Open the session, with Zenoh's log turned on first (once per process) so that refused
+    connections can be explained (:mod:`bridges.zenoh_log`) and ``RUST_LOG`` works."""
+    import zenoh
+
+    from bridges import zenoh_log
+
+    zenoh_log.start(capture=OPTIONS.capture_zenoh_log, verbose=OPTIONS.verbose)
+    try:
+        return zenoh.open(config)
+    except Exception as exc:  # e.g. the listen port is taken
+        raise CliError(f"cannot open the Zenoh session: {exc}") from None
 
 
 def listening_endpoints(config, wait_s: float = 0.3) -> list[str]:
