@@ -158,6 +158,12 @@ class McapWriter:
     added unless given); ``attachments`` maps names to bytes (or str), e.g. the full parameter
     set as ``params.json``. Schemas and channels are registered once, on first use of a topic.
     Use as a context manager, or call :meth:`finish` (idempotent).
+
+    A chunk closes at ``chunk_size`` bytes (uncompressed) or at a flush, whichever comes
+    first. The library keeps a chunk index (about 1 kB) per chunk in memory for the summary
+    written at the end, so memory grows with the chunks: the default of 1 MiB (the mcap
+    library's own) keeps that to the flushes, about 1 MB per 10 minutes with the default
+    ``flush_interval_s`` (128 KiB chunks made about 7 MB per 10 minutes of a 3500 rpm twin).
     """
 
     def __init__(
@@ -166,7 +172,7 @@ class McapWriter:
         *,
         metadata: dict[str, str] | None = None,
         attachments: dict[str, bytes | str] | None = None,
-        chunk_size: int = 128 * 1024,
+        chunk_size: int = 1024 * 1024,
         flush_interval_s: float = 0.5,
         compression: str = "zstd",
     ) -> None:

@@ -180,6 +180,11 @@ class RerunLogger:
     (``serve_grpc_port``; viewers connect to :attr:`grpc_url`), both at once if asked. With no
     sink the data would pile up in memory, so that is refused. The default blueprint is sent
     with the recording. Use as a context manager or call :meth:`close`.
+
+    ``write_footer=False`` writes the file without Rerun's footer: with one, the SDK keeps a
+    manifest entry (about 0.5 kB) for every chunk in memory until the file is closed, which
+    grows without bound in a long run (a live twin sends a chunk per series every frame).
+    The file is complete without it; :func:`optimize_rrd` adds it afterwards.
     """
 
     def __init__(
@@ -193,6 +198,7 @@ class RerunLogger:
         band_sigma: float = 2.0,
         max_accel_rate_hz: float = 2000.0,
         server_memory_limit: str = "512MiB",
+        write_footer: bool = True,
     ) -> None:
         if rrd_path is None and serve_grpc_port is None:
             raise ValueError(
@@ -202,11 +208,12 @@ class RerunLogger:
         self.band_sigma = float(band_sigma)
         self.max_accel_rate_hz = float(max_accel_rate_hz)
         self.rrd_path = None if rrd_path is None else os.fspath(rrd_path)
+        self.write_footer = bool(write_footer)
         self.grpc_url: str | None = None
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
         sinks: list = []
         if self.rrd_path is not None:
-            sinks.append(rr.FileSink(self.rrd_path))
+            sinks.append(rr.FileSink(self.rrd_path, write_footer=self.write_footer))
         if serve_grpc_port is not None:
             server = rr.GrpcServerSink(
                 bind_ip="127.0.0.1",
@@ -250,7 +257,8 @@ class RerunLogger:
             raise ValueError("cannot rotate the file of a logger that also serves gRPC")
         self._rec.flush()
         self.rrd_path = os.fspath(rrd_path)
-        self._rec.set_sinks(rr.FileSink(self.rrd_path), default_blueprint=self.blueprint)
+        self._rec.set_sinks(rr.FileSink(self.rrd_path, write_footer=self.write_footer),
+                            default_blueprint=self.blueprint)
         self._styled.clear()
 
     def log_text(self, entity_path: str, t_ns: int, text: str) -> None:

@@ -367,6 +367,15 @@ class RerunSink(_FileSink):
     (then a gRPC server is fed by a second recording stream of its own, which is not split).
     ``shed=True`` (the live twin) sheds frames when the writer is behind; by default the loop
     waits for it.
+
+    ``stream_file=True`` (the default) keeps memory flat in a long run: the ``.rrd`` is written
+    without Rerun's footer, whose manifest the SDK would otherwise build in memory, one entry
+    (about 0.5 kB) per chunk, until the file closes: a frame sends a chunk per series, so that
+    grew by about 80 MB per 10 minutes of a UKF twin. At close each file (each piece) gets its
+    footer and is compacted by :func:`bridges.rerun_log.optimize_rrd`, in a subprocess; a file
+    over :data:`bridges.rerun_log.OPTIMIZE_MAX_BYTES` is left as written (complete, read by a
+    scan; ``rerun rrd optimize`` adds the footer later). ``stream_file=False`` writes the
+    footer as it goes (memory grows with the chunks; no subprocess at close).
     """
 
     def __init__(self, *, rrd_path: str | os.PathLike[str] | None = None,
@@ -374,8 +383,9 @@ class RerunSink(_FileSink):
                  include_inputs: bool = True, split: SplitPolicy | None = None,
                  retention: Retention | None = None, asset: str | None = None,
                  queue_items: int = DEFAULT_QUEUE_ITEMS, shed: bool = False,
-                 background: bool = True) -> None:
+                 background: bool = True, stream_file: bool = True) -> None:
         self.flush_interval_s = float(flush_interval_s)
+        self.stream_file = bool(stream_file)
         self.shed = shed
         self.include_inputs = include_inputs
         # only a file is split; a gRPC stream alone has nothing to cut
@@ -386,7 +396,8 @@ class RerunSink(_FileSink):
         first = self._pieces.next_path() if self._pieces else None
         self.split = splitting
         self.logger = RerunLogger(rrd_path=first, recording_id=recording_id,
-                                  serve_grpc_port=None if splitting else serve_grpc_port)
+                                  serve_grpc_port=None if splitting else serve_grpc_port,
+                                  write_footer=not self.stream_file)
         self._live = (RerunLogger(serve_grpc_port=serve_grpc_port, recording_id=recording_id)
                       if splitting and serve_grpc_port is not None else None)
         self.rrd_path = self.logger.rrd_path
@@ -486,11 +497,17 @@ class RerunSink(_FileSink):
     def _compact_pending(self) -> None:
         """Compact the pieces finished before the last one (``rerun rrd optimize``, on the
         writer thread), so a split log's pieces come out near the chunk bound one by one."""
-        from bridges.rerun_log import optimize_rrd
+        from bridges.rerun_log import OPTIMIZE_MAX_BYTES, optimize_rrd
 
         for path in self._to_compact:
-            if path is not None and os.path.exists(path):
-                optimize_rrd(path)
+            if path is None or not os.path.exists(path) or optimize_rrd(path):
+                continue
+            if self.stream_file:
+                size = os.path.getsize(path)
+                why = (f"over {OPTIMIZE_MAX_BYTES / 2**20:.0f} MiB" if size > OPTIMIZE_MAX_BYTES
+                       else "rerun rrd optimize failed")
+                log.warning("%s (%.0f MiB) is left without its footer (%s): complete, read by a "
+                            "scan; `rerun rrd optimize` adds it", path, size / 2**20, why)
         self._to_compact = []
         self._piece_empty = True
         self._epochs_here = set()
@@ -513,7 +530,7 @@ class RerunSink(_FileSink):
                 last = self._pieces.current
                 self._pieces.finish_current()
                 self._pieces.prune()
-                if self.split:
+                if self.split or self.stream_file:
                     self._to_compact.append(last)
                     self._compact_pending()
 
