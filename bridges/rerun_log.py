@@ -709,15 +709,16 @@ OPTIMIZE_MAX_BYTES = 256 * 1024**2
 
 
 def optimize_rrd(path: str | os.PathLike[str], timeout_s: float = 120.0,
-                 max_bytes: int = OPTIMIZE_MAX_BYTES) -> bool:
+                 max_bytes: int | None = None) -> bool:
     """Compact a finished ``.rrd`` in place (``rerun rrd optimize``), blueprint included.
 
     A live run logs a few rows per series every fraction of a second, hence many small
     chunks; merging them gives the file ``rerun rrd stats`` expects (near its lower bound)
     and a faster viewer. Returns False, leaving the file as it was, when the CLI is
-    missing or fails, or the file is over ``max_bytes``.
+    missing or fails, or the file is over ``max_bytes`` (default :data:`OPTIMIZE_MAX_BYTES`).
     """
     path = os.fspath(path)
+    max_bytes = OPTIMIZE_MAX_BYTES if max_bytes is None else max_bytes
     cli = _rerun_cli()
     if cli is None or not os.path.isfile(path) or os.path.getsize(path) > max_bytes:
         return False

@@ -54,6 +54,8 @@ DEFAULT_QUEUE_ITEMS = 20_000
 STALL_TIMEOUT_S = 0.25
 """The longest an MCAP sink makes the loop wait for its writer (only when it is stuck)."""
 CLOSE_TIMEOUT_S = 60.0
+SPLIT_CHUNK_BYTES = 128 * 1024
+"""MCAP chunk size of a log split by size (a piece overshoots its size by about a chunk)."""
 EPOCH_ENTITY = "/epoch"
 """Rerun entity of the text entries that mark each epoch's start."""
 
@@ -316,8 +318,11 @@ class McapSink(_FileSink):
         meta = dict(self._metadata)
         meta.update(self._pieces.piece_metadata())
         self._epochs_here = set()
+        # a piece cut by size overshoots by the chunk in progress: small chunks keep it close
+        by_size = self._pieces.split is not None and self._pieces.split.split_bytes is not None
         return McapWriter(path, metadata=meta, attachments=self._attachments,
-                          flush_interval_s=self.flush_interval_s)
+                          flush_interval_s=self.flush_interval_s,
+                          **({"chunk_size": SPLIT_CHUNK_BYTES} if by_size else {}))
 
     def _rotate(self) -> None:
         self._written_before += self.writer.message_count

@@ -219,8 +219,8 @@ def test_split_by_size_and_retention_keeps_exactly_n(tracker_factory, tmp_path):
     _replay(tracker_factory, McapSource(RECORDING), [by_size, kept, rr_kept])
     sizes = [os.path.getsize(p) for p in by_size.paths]
     assert len(sizes) >= 4
-    # a piece is cut once 0.4 MB reached the file; at most a chunk (128 KiB) and the
-    # summary more
+    # a piece is cut once 0.4 MB reached the file; at most a chunk (SPLIT_CHUNK_BYTES, before
+    # compression) and the summary more
     assert all(s < 0.4e6 + 200e3 for s in sizes)
     assert by_size.message_count == len(list(read_pieces(by_size.paths)))
     on_disk = sorted(p.name for p in tmp_path.glob("k_*.mcap"))
@@ -343,3 +343,63 @@ def test_an_idle_writer_flushes_so_a_kill_loses_nothing_written(tmp_path):
     finally:
         sink.close()
     assert bm.is_finished(sink.paths[0])
+
+
+# --------------------------------------------------------------------------- bounded memory
+
+
+def _series_equal(a: dict, b: dict) -> bool:
+    if set(a) != set(b):
+        return False
+    for entity, (t, v) in a.items():
+        u, w = b[entity]
+        oa, ob = np.argsort(t, kind="stable"), np.argsort(u, kind="stable")
+        if not (np.array_equal(t[oa], u[ob]) and np.array_equal(v[oa], w[ob])):
+            return False
+    return True
+
+
+def test_a_streamed_rrd_has_no_footer_while_written_and_gets_it_at_close(tracker_factory,
+                                                                        tmp_path):
+    from rerun_bindings import check_for_rrd_footer
+
+    # the SDK writing its footer as it goes (its per-chunk manifest in memory) is the
+    # reference: the streamed file must hold the same series, sample for sample
+    ref = RerunSink(rrd_path=tmp_path / "ref.rrd", stream_file=False)
+    streamed = RerunSink(rrd_path=tmp_path / "s.rrd")
+    assert streamed.stream_file
+
+    loop = TwinLoop(tracker_factory(), [ref, streamed])
+    loop.run(McapSource(RECORDING))
+    streamed._send()  # after the run, before close: everything written, and no footer yet
+    streamed._thread.drain()
+    streamed.logger.flush()
+    assert not check_for_rrd_footer(str(tmp_path / "s.rrd"))
+    assert os.path.getsize(tmp_path / "s.rrd") > 100_000
+    for s in (ref, streamed):
+        s.close()
+    assert check_for_rrd_footer(str(tmp_path / "s.rrd"))  # added at close (rerun rrd optimize)
+    assert not read_rrd(tmp_path / "s.rrd").recovered
+    full = read_series(tmp_path / "ref.rrd")
+    assert len(full["/drive/speed"][0]) > 1000
+    assert _series_equal(read_series(tmp_path / "s.rrd"), full)
+    assert streamed.written == ref.written == streamed.offered
+
+
+def test_a_streamed_rrd_over_the_compaction_cap_is_left_complete_without_footer(
+        tracker_factory, tmp_path, monkeypatch, caplog):
+    from rerun_bindings import check_for_rrd_footer
+
+    from bridges import rerun_log
+
+    monkeypatch.setattr(rerun_log, "OPTIMIZE_MAX_BYTES", 10_000)  # the CLI holds a file whole
+    ref = RerunSink(rrd_path=tmp_path / "ref.rrd", stream_file=False)
+    big = RerunSink(rrd_path=tmp_path / "big.rrd")
+    with caplog.at_level("WARNING", logger="bridges.sinks"):
+        _replay(tracker_factory, McapSource(RECORDING), [ref, big])
+    assert not check_for_rrd_footer(str(tmp_path / "big.rrd"))
+    assert any("big.rrd" in r.message and "without its footer" in r.message
+               for r in caplog.records)
+    contents = read_rrd(tmp_path / "big.rrd")  # complete: read by a scan
+    assert contents.recovered and contents.chunks
+    assert _series_equal(read_series(tmp_path / "big.rrd"), read_series(tmp_path / "ref.rrd"))
