@@ -19,6 +19,14 @@ whose Python memory grew most from the first report to the last. ``--tracker ope
 The sinks write to a temporary directory (``--out-dir`` to keep the files); at 3500 rpm they
 take about 2 MB a data second.
 
+Where the memory went before (open-loop tracker, 2 min of data, under load): the Rerun SDK's
+``.rrd`` footer manifest, about 0.5 kB kept in memory per chunk until the file closes, with a
+chunk per series every 0.25 s frame of wall time: about 12 MB per data minute. The Rerun sink
+now streams its file without the footer and adds it at close (bridges/sinks.py, RerunSink).
+The MCAP library's chunk indexes (about 1 kB a chunk, for the summary) are the rest; 1 MiB
+chunks keep them to the 0.5 s flushes. The loop, the open-loop tracker and the writer queues
+(bounded in samples) do not grow.
+
 Usage: python bench/bench_soak.py [--minutes 10] [--every-s 30] [--rpm 3500]
        [--tracker ukf|open_loop] [--sinks both|mcap|rerun|none] [--no-trace] [--top 15]
 """

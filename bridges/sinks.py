@@ -345,7 +345,9 @@ class McapSink(_FileSink):
     def _write_one(self, s: object, epoch) -> None:
         log_ns = sample_time_ns(s) + epoch.offset_ns
         w = self.writer
-        if self._pieces.due(log_ns, w.bytes_written, w.message_count == 0):
+        # (the file's size is a system call: asked only of a split log)
+        if (self._pieces.split is not None
+                and self._pieces.due(log_ns, w.bytes_written, w.message_count == 0)):
             self._rotate()
             w = self.writer
         if epoch.index not in self._epochs_here:
