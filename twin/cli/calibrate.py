@@ -2,8 +2,10 @@
 uncertain parameters to a drive recorded while the bearing clearance was known (the
 commissioning workflow; method in twin/calibrate.py). The output is a parameter file for
 ``--parameters`` of ``twin run``, ``replay`` and ``demo`` holding the fitted values; beside it
-PARAMS.calibration.json (values with std, fit quality, residual spectrum bands) and
-PARAMS.residual.png (the residual spectrum against the measured one)."""
+PARAMS.calibration.json (values with std, fit quality, residual spectrum bands, and the
+fitted ``sensor_corrections`` that those commands undo on the accelerometer samples, see
+twin/sensor_correction.py) and PARAMS.residual.png (the residual spectrum against the
+measured one)."""
 
 from __future__ import annotations
 
@@ -18,7 +20,13 @@ from twin.estimator_tuning import EstimatorTuning
 from twin.params import load_parameters
 
 from . import CliError
-from .common import add_parameters_arg, check_output_path, positive_float, print_json
+from .common import (
+    add_parameters_arg,
+    check_output_path,
+    load_sensor_correction,
+    positive_float,
+    print_json,
+)
 
 
 def recommended_from_summary(summary: dict) -> list[str] | None:
@@ -60,6 +68,10 @@ def add_parser(sub) -> None:
                    help="start-up left out of the fit (default 0.2 s)")
     p.add_argument("--max-evaluations", type=int, default=40,
                    help="bound on the optimiser's residual evaluations (default 40)")
+    p.add_argument("--multistart-fits", type=int, default=2, metavar="N",
+                   help="fits run from the N best of the screened start points (gravity "
+                        "direction a quarter turn apart, STE amplitude x1.25^-2 ... x1.25^2; "
+                        "default 2)")
     p.add_argument("--figure", action=argparse.BooleanOptionalAction, default=True,
                    help="write the residual spectrum as PNG next to --out (default on)")
     p.add_argument("--json", action="store_true", help="print the fit summary as JSON")
@@ -88,8 +100,9 @@ def figure_path(out: str) -> str:
 
 def record_path(out: str) -> str:
     """The calibration's record beside the parameter file: PARAMS.calibration.json."""
-    root, _ = os.path.splitext(out)
-    return root + ".calibration.json"
+    from twin.sensor_correction import calibration_path
+
+    return calibration_path(out)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -105,7 +118,10 @@ def run(args: argparse.Namespace) -> int:
     knobs = resolve(_names_to_fit(args))
     if args.max_evaluations < 2:
         raise CliError("--max-evaluations must be at least 2")
+    if args.multistart_fits < 1:
+        raise CliError("--multistart-fits must be at least 1")
     base = load_parameters(args.parameters)
+    prior = load_sensor_correction(args.parameters)
     check_output_path(args.out, "--out")
     if not os.path.isfile(args.file):
         raise CliError(f"no such file: {args.file}")
@@ -125,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
         source.close()
     settings = FitSettings(max_step_s=args.max_step_us * 1e-6, skip_s=args.skip_s,
                            presettle_s=EstimatorTuning().presettle_s,
-                           max_nfev=args.max_evaluations)
+                           max_nfev=args.max_evaluations,
+                           multistart_fits=args.multistart_fits)
     result = calibrate(drive, base, clearance_m, knobs, settings)
     record = calibration_record(result, args.file, clearance_m, [k.name for k in knobs])
     record["parameter_file"] = os.path.basename(args.out)
@@ -152,9 +169,13 @@ def run(args: argparse.Namespace) -> int:
     nom = ", ".join(f"{c} {v:.3g}" for c, v in result.nominal_residual_rms_m_per_s2.items())
     print(f"  residual RMS (m/s^2): {rms}; before the fit: {nom}")
     if result.sensor:
-        print("  note: sensor corrections are recorded as sensor_corrections in "
-              f"{record_path(args.out)}; the twin's model does not apply them")
+        print(f"  sensor corrections: recorded as sensor_corrections in {record_path(args.out)}"
+              f"; twin run/replay/demo --parameters {args.out} undo them on the samples")
     print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
     if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
         print("  warning: some parameters are not identifiable from this drive (std not finite)")
+    if prior is not None and not result.sensor:
+        print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
+              f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
+              "drive; fit the sensor.* knobs again with the others")
     return 0

@@ -143,6 +143,32 @@ def add_parameters_arg(p: argparse.ArgumentParser) -> None:
                    help="named parameter set or a JSON file (default: song2025)")
 
 
+def add_sensor_corrections_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sensor-corrections", default="auto", metavar="auto|none|FILE.json",
+                   help="accelerometer corrections (gain, bias, axis rotation, delay) undone "
+                        "on the samples before the twin uses them: auto (default) takes the "
+                        "sensor_corrections of PARAMS.calibration.json beside a --parameters "
+                        "file written by 'twin calibrate'; none applies none; or a JSON file "
+                        "holding a sensor_corrections object")
+
+
+def load_sensor_correction(parameters: str, choice: str = "auto"):
+    """The :class:`twin.sensor_correction.SensorCorrection` that ``--sensor-corrections``
+    names (None when there is none to apply); a bad file is a one-line CliError."""
+    from twin.sensor_correction import SensorCorrection, calibration_path
+
+    if choice == "none":
+        return None
+    path = calibration_path(parameters) if choice == "auto" else choice
+    try:
+        if choice == "auto":
+            return SensorCorrection.for_parameters(parameters)
+        correction = SensorCorrection.from_file(path)
+    except (OSError, ValueError) as exc:
+        raise CliError(f"--sensor-corrections {path}: {exc}") from None
+    return None if correction.is_identity else correction
+
+
 class Progress:
     """A one-line progress bar on stderr (only when stderr is a terminal, unless forced)."""
 
