@@ -11,9 +11,13 @@ yardstick of bench/yardstick.py is printed before and after.
 
 Each report splits RSS into the Python heap (what :mod:`tracemalloc` traces: Python objects
 and numpy buffers) and the rest ("native": the interpreter, numba's compiled code, the Rerun
-SDK's and zstd's own buffers, malloc's free lists). Tracing costs some speed, so
-``--no-trace`` turns it off (then only RSS). ``--top N`` prints, at the end, the N tracebacks
-whose Python memory grew most from the first report to the last. ``--tracker open_loop`` and
+SDK's and zstd's own buffers, malloc's free lists) when run with ``--trace``: tracing makes
+the run several times slower (0.25x against 3.5x real time for the open-loop tracker here),
+so it is off by default. Always printed: glibc malloc's bytes in use and the free bytes it
+holds (``mallinfo2``). ``--top N`` (with ``--trace``) prints, at the end, the N tracebacks
+whose Python memory grew most from the first report to the last. The last figure, the growth
+over the second half of the run, tells a one-time rise (buffers and malloc's arenas reaching
+their working size) from a leak. ``--tracker open_loop`` and
 ``--sinks none|mcap|rerun`` isolate where memory goes (the open-loop tracker is far cheaper).
 
 The sinks write to a temporary directory (``--out-dir`` to keep the files); at 3500 rpm they
@@ -28,7 +32,7 @@ chunks keep them to the 0.5 s flushes. The loop, the open-loop tracker and the w
 (bounded in samples) do not grow.
 
 Usage: python bench/bench_soak.py [--minutes 10] [--every-s 30] [--rpm 3500]
-       [--tracker ukf|open_loop] [--sinks both|mcap|rerun|none] [--no-trace] [--top 15]
+       [--tracker ukf|open_loop] [--sinks both|mcap|rerun|none] [--trace [--top 15]]
 """
 
 from __future__ import annotations
@@ -244,7 +248,20 @@ def summary(reports: list[Report], size_bytes: int) -> str:
             f"({rate:+.0f} MB per 10 min at that rate; "
             f"{(end.rss - reports[0].rss) / MB:+.1f} MB from the start){split}; "
             f"target < 50 MB over 10 min: {'met' if rate < 50 else 'NOT met'}; after closing "
-            f"the sinks RSS {reports[-1].rss / MB:.1f} MB; logs {size_bytes / 1e6:.0f} MB")
+            f"the sinks RSS {reports[-1].rss / MB:.1f} MB; logs {size_bytes / 1e6:.0f} MB"
+            f"{second_half(run)}")
+
+
+def second_half(run: list[Report]) -> str:
+    """RSS growth over the second half of the run: a one-time rise (buffers and malloc's
+    arenas reaching their working size) shows in the whole run's rate, a leak in both."""
+    if len(run) < 4:
+        return ""
+    mid, end = run[len(run) // 2], run[-1]
+    span = end.data_s - mid.data_s
+    return (f"; second half ({mid.data_s:.0f} s to {end.data_s:.0f} s) "
+            f"{(end.rss - mid.rss) / MB:+.1f} MB ({(end.rss - mid.rss) / MB / span * 600:+.0f} "
+            f"MB per 10 min)")
 
 
 def main() -> None:
@@ -255,8 +272,8 @@ def main() -> None:
     ap.add_argument("--rpm", type=float, default=3500.0)
     ap.add_argument("--tracker", choices=("ukf", "open_loop"), default="ukf")
     ap.add_argument("--sinks", choices=tuple(SINK_CHOICES), default="both")
-    ap.add_argument("--no-trace", dest="trace", action="store_false",
-                    help="no tracemalloc: RSS only, no Python-heap/native split")
+    ap.add_argument("--trace", action="store_true",
+                    help="tracemalloc on: the Python-heap/native split (several times slower)")
     ap.add_argument("--frames", type=int, default=1, help="traceback depth traced (default 1)")
     ap.add_argument("--top", type=int, default=0,
                     help="print the N tracebacks whose Python memory grew most")
@@ -266,7 +283,7 @@ def main() -> None:
     print(f"soak: {args.tracker} tracker ({parallel_kernels.threads()} kernel threads), sinks "
           f"{args.sinks}, {args.rpm:g} rpm simulated plant fed lazily, {args.minutes:g} min of "
           f"data; RSS by {'psutil' if _has_psutil() else '/proc/self/status'}, Python heap by "
-          f"{f'tracemalloc ({args.frames} frame)' if args.trace else 'nothing (--no-trace)'}",
+          f"{f'tracemalloc ({args.frames} frame)' if args.trace else 'nothing (no --trace)'}",
           flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out_dir or tmp
