@@ -180,6 +180,11 @@ class RerunLogger:
     (``serve_grpc_port``; viewers connect to :attr:`grpc_url`), both at once if asked. With no
     sink the data would pile up in memory, so that is refused. The default blueprint is sent
     with the recording. Use as a context manager or call :meth:`close`.
+
+    ``write_footer=False`` writes the file without Rerun's footer: with one, the SDK keeps a
+    manifest entry (about 0.5 kB) for every chunk in memory until the file is closed, which
+    grows without bound in a long run (a live twin sends a chunk per series every frame).
+    The file is complete without it; :func:`optimize_rrd` adds it afterwards.
     """
 
     def __init__(
@@ -193,6 +198,7 @@ class RerunLogger:
         band_sigma: float = 2.0,
         max_accel_rate_hz: float = 2000.0,
         server_memory_limit: str = "512MiB",
+        write_footer: bool = True,
     ) -> None:
         if rrd_path is None and serve_grpc_port is None:
             raise ValueError(
@@ -202,11 +208,12 @@ class RerunLogger:
         self.band_sigma = float(band_sigma)
         self.max_accel_rate_hz = float(max_accel_rate_hz)
         self.rrd_path = None if rrd_path is None else os.fspath(rrd_path)
+        self.write_footer = bool(write_footer)
         self.grpc_url: str | None = None
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
         sinks: list = []
         if self.rrd_path is not None:
-            sinks.append(rr.FileSink(self.rrd_path))
+            sinks.append(rr.FileSink(self.rrd_path, write_footer=self.write_footer))
         if serve_grpc_port is not None:
             server = rr.GrpcServerSink(
                 bind_ip="127.0.0.1",
@@ -250,7 +257,8 @@ class RerunLogger:
             raise ValueError("cannot rotate the file of a logger that also serves gRPC")
         self._rec.flush()
         self.rrd_path = os.fspath(rrd_path)
-        self._rec.set_sinks(rr.FileSink(self.rrd_path), default_blueprint=self.blueprint)
+        self._rec.set_sinks(rr.FileSink(self.rrd_path, write_footer=self.write_footer),
+                            default_blueprint=self.blueprint)
         self._styled.clear()
 
     def log_text(self, entity_path: str, t_ns: int, text: str) -> None:
@@ -701,15 +709,16 @@ OPTIMIZE_MAX_BYTES = 256 * 1024**2
 
 
 def optimize_rrd(path: str | os.PathLike[str], timeout_s: float = 120.0,
-                 max_bytes: int = OPTIMIZE_MAX_BYTES) -> bool:
+                 max_bytes: int | None = None) -> bool:
     """Compact a finished ``.rrd`` in place (``rerun rrd optimize``), blueprint included.
 
     A live run logs a few rows per series every fraction of a second, hence many small
     chunks; merging them gives the file ``rerun rrd stats`` expects (near its lower bound)
     and a faster viewer. Returns False, leaving the file as it was, when the CLI is
-    missing or fails, or the file is over ``max_bytes``.
+    missing or fails, or the file is over ``max_bytes`` (default :data:`OPTIMIZE_MAX_BYTES`).
     """
     path = os.fspath(path)
+    max_bytes = OPTIMIZE_MAX_BYTES if max_bytes is None else max_bytes
     cli = _rerun_cli()
     if cli is None or not os.path.isfile(path) or os.path.getsize(path) > max_bytes:
         return False
