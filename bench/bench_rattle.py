@@ -1,0 +1,91 @@
+"""Benchmark: how predictable the vibration is, speed by speed (why the virtual sensor cannot
+follow tooth rattle).
+
+For each speed, the plant's model (song2025, clearance 17 um) settles for 0.5 s at a 5 us
+step; from that one state it is then integrated for ``--seconds`` at 5, 12.5 and 50 us steps
+(the plant's, the filter's reference and its sigma points' steps). Where the motion is
+regular the three end within a fraction of a micrometre; where the teeth separate and rattle
+(6000 rpm, light load) they end tens to hundreds of micrometres apart: no model-based filter
+can then predict the gear centres to the 0.1 um the virtual sensor needs between updates.
+Also printed: RK4 steps per sample at the sigma points' step (the stepper's cost), and the
+fixed yardstick (bench/yardstick.py) before and after.
+
+Usage: python bench/bench_rattle.py [--rpms 1000,3500,6000] [--seconds 0.1] [--light-load]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from yardstick import yardstick_line  # noqa: E402
+
+from twin.drives import Drive  # noqa: E402
+from twin.integrate import run_segments  # noqa: E402
+from twin.layout import N_AUX, N_STATE  # noqa: E402
+from twin.model import build_model  # noqa: E402
+from twin.params import song2025  # noqa: E402
+from twin.simulation import segment_table, static_equilibrium  # noqa: E402
+
+DT_S = 1e-4
+STEPS_S = (5e-6, 12.5e-6, 50e-6)
+
+
+def spread(rpm: float, seconds: float, light: bool) -> dict:
+    """End positions (um) from one settled state at each step, and the steps per sample."""
+    c = 17e-6
+    p = song2025().replace(**{"bearing.clearance_m": c})
+    m = build_model(p)
+    d = Drive.from_params(p, speed_rpm=rpm)
+    if light:
+        d = dataclasses.replace(d, input_torque_mean_Nm=20.0, load_torque_mean_Nm=20.0,
+                                input_torque_amplitude_Nm=10.0, load_torque_amplitude_Nm=10.0)
+    y = static_equilibrium(m, d.input_torque_mean_Nm, d.load_torque_mean_Nm)
+
+    def run(y0, t0, n, phi, h):
+        segs, phi_end = segment_table(d, t0, n, DT_S, phi)
+        k = segs.shape[0]
+        y1 = y0.copy()
+        steps = run_segments(y1, segs, m.P, m.comp_p, m.comp_g, c, h, np.empty((k, N_AUX)),
+                             np.empty((k, N_STATE)), np.empty((k, 4)))
+        return y1, phi_end, steps / k
+
+    y_set, phi, _ = run(y, 0.0, int(0.5 / DT_S), 0.0, STEPS_S[0])
+    n = int(round(seconds / DT_S))
+    ends, cost = [], []
+    for h in STEPS_S:
+        y_end, _, per_sample = run(y_set, 0.5, n, phi, h)
+        ends.append(y_end[:4] * 1e6)
+        cost.append(per_sample)
+    ends = np.array(ends)
+    return {"ends_um": ends, "spread_um": float(np.max(np.ptp(ends, axis=0))),
+            "steps_per_sample": cost[-1]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rpms", default="1000,3500,6000")
+    ap.add_argument("--seconds", type=float, default=0.1)
+    ap.add_argument("--light-load", action="store_true",
+                    help="20 N m mean torques (the teeth separate at any speed)")
+    args = ap.parse_args(argv)
+    print(yardstick_line() + "  [before]", flush=True)
+    for rpm in (float(r) for r in args.rpms.split(",")):
+        r = spread(rpm, args.seconds, args.light_load)
+        x = ", ".join(f"{h * 1e6:g} us: {e[0]:8.2f}" for h, e in zip(STEPS_S, r["ends_um"],
+                                                                      strict=True))
+        print(f"{rpm:6.0f} rpm{' light load' if args.light_load else ''}: after "
+              f"{args.seconds:g} s, x_p at {x} um; largest spread over x_p..y_g "
+              f"{r['spread_um']:.3g} um; {r['steps_per_sample']:.2f} RK4 steps per sample "
+              f"at 50 us", flush=True)
+    print(yardstick_line() + "  [after]")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
