@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import os
 
-import rerun as rr
+from .rerun_sdk import rr
 
 TIMELINE = "wall_time"
 APPLICATION = "gear_twin_fleet"

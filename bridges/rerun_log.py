@@ -38,10 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
-import rerun as rr
-import rerun.blueprint as rrb
 
 from twin import signals as sig
+
+from .rerun_sdk import rr, rrb
 
 __all__ = [
     "TIMELINE",

@@ -29,6 +29,7 @@ rejections or a windowed ratio far off re-inflate the covariance (``recovering``
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -122,6 +123,7 @@ class VirtualSensor:
         self._y0 = np.array(y0, dtype=np.float64)
         self._pred_acc = np.empty((0, 0, 4))
         self.counters = FilterCounters()
+        self._q_cache: dict[tuple[float, float], np.ndarray] = {}
         self.reset()
 
     # -- construction ----------------------------------------------------------------------
@@ -211,11 +213,19 @@ class VirtualSensor:
     # -- one cycle -----------------------------------------------------------------------------
 
     def process_noise(self, dt: float, speed_rad_s: float) -> np.ndarray:
-        """Q over one cycle (``twin.estimator_update.process_noise``)."""
-        walks = {i: 0.0 if i in self._consider else
-                 getattr(self.tuning, f"{name}_walk_per_sqrt_s")
-                 for name, i in self.parameter_index.items()}
-        return process_noise(self.tuning, self.dim_x, walks, dt, speed_rad_s)
+        """Q over one cycle (``twin.estimator_update.process_noise``), kept for the cycle
+        lengths and speed factors seen last (below the reference speed it never changes)."""
+        tu = self.tuning
+        f = max(1.0, abs(speed_rad_s) * 30.0 / math.pi / tu.process_reference_rpm)
+        key = (dt, f)
+        q = self._q_cache.get(key)
+        if q is None:
+            walks = {i: 0.0 if i in self._consider else getattr(tu, f"{name}_walk_per_sqrt_s")
+                     for name, i in self.parameter_index.items()}
+            if len(self._q_cache) > 16:
+                self._q_cache.clear()
+            q = self._q_cache[key] = process_noise(tu, self.dim_x, walks, dt, speed_rad_s)
+        return q.copy()
 
     def _use_points(self, kind: str) -> None:
         """Switch to the filter of another sigma-point set, carrying the state over."""
@@ -384,11 +394,13 @@ class VirtualSensor:
         """The estimated sensor noise std per channel (a_xp, a_yp, a_xg, a_yg)."""
         return np.sqrt(self.noise_var)
 
-    def parameter_estimates(self) -> dict[str, tuple[float, float]]:
+    def parameter_estimates(self, points: np.ndarray | None = None
+                            ) -> dict[str, tuple[float, float]]:
         """(value, std) of each uncertain parameter in the state, SI (K_b in N/m^1.5, the
-        support's x stiffness in N/m, c_m in N s/m): the unscented transform of exp(theta)."""
+        support's x stiffness in N/m, c_m in N s/m): the unscented transform of exp(theta)
+        (through ``points``, the posterior's sigma points, when given)."""
         ukf = self.ukf
-        pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
+        pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P) if points is None else points
         out = {}
         for name, i in self.parameter_index.items():
             v = self.model.P[PARAMETER_COLUMNS[name][0]] * np.exp(
@@ -405,7 +417,7 @@ class VirtualSensor:
         vals = np.column_stack((aux, self.clearances_of(pts[:, I_THETA])))
         mean, std = weighted_moments(vals, ukf.Wm, ukf.Wc)
         self.last_estimate = estimate_record(
-            t_ns, mean, std, self.parameter_estimates(),
+            t_ns, mean, std, self.parameter_estimates(pts),
             clearance_model_std_m=tu.clearance_model_std_m,
             center_distance_model_std_m=tu.center_distance_model_std_m,
             nis=self.monitor.mean(), health=self.health().value,
