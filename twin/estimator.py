@@ -48,6 +48,7 @@ from .estimator_update import (
     process_noise,
     project_on_span,
     stacked_log_likelihood,
+    tempering,
 )
 from .model import (
     CM,
@@ -218,14 +219,13 @@ class VirtualSensor:
         tu = self.tuning
         f = max(1.0, abs(speed_rad_s) * 30.0 / math.pi / tu.process_reference_rpm)
         key = (dt, f)
-        q = self._q_cache.get(key)
-        if q is None:
+        if key not in self._q_cache:
             walks = {i: 0.0 if i in self._consider else getattr(tu, f"{name}_walk_per_sqrt_s")
                      for name, i in self.parameter_index.items()}
             if len(self._q_cache) > 16:
                 self._q_cache.clear()
-            q = self._q_cache[key] = process_noise(tu, self.dim_x, walks, dt, speed_rad_s)
-        return q.copy()
+            self._q_cache[key] = process_noise(tu, self.dim_x, walks, dt, speed_rad_s)
+        return self._q_cache[key].copy()
 
     def _use_points(self, kind: str) -> None:
         """Switch to the filter of another sigma-point set, carrying the state over."""
@@ -304,7 +304,8 @@ class VirtualSensor:
         zw = (np.where(ok, block, 0.0) / sig).ravel()[mask]
         z, hz, e_perp = project_on_span(hw, zw, ukf.Wm)
         dof = z.size
-        ukf.update(z, R=self._temper() * np.eye(dof), hx=lambda _s: hz)
+        ukf.update(z, R=tempering(tu.startup_noise_inflation, self._count * self.sample_period_s,
+                                      tu.startup_s) * np.eye(dof), hx=lambda _s: hz)
         nis = float(ukf.y @ ukf.SI @ ukf.y)
         ratio = nis / dof
         cnt.updates += 1
@@ -341,14 +342,6 @@ class VirtualSensor:
     @property
     def _starting(self) -> bool:
         return self._count * self.sample_period_s < self.tuning.startup_s
-
-    def _temper(self) -> float:
-        """Factor on R after a reset: decays geometrically from ``startup_noise_inflation``
-        to 1 over ``startup_s`` (a progressive update, while the prior is far wider than the
-        unscented linearisation holds)."""
-        tu = self.tuning
-        left = 1.0 - self._count * self.sample_period_s / tu.startup_s if tu.startup_s else 0.0
-        return tu.startup_noise_inflation ** left if left > 0.0 else 1.0
 
     def _adapt_noise(self, e_perp: np.ndarray, ok: np.ndarray, mask: np.ndarray,
                      span_share: float) -> None:

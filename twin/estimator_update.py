@@ -115,3 +115,11 @@ def prior_std(tu: EstimatorTuning, dim_x: int, parameter_index: dict[str, int]) 
     for name, i in parameter_index.items():
         d[i] = getattr(tu, f"{name}_ln_std")
     return d
+
+
+def tempering(inflation: float, elapsed_s: float, startup_s: float) -> float:
+    """Factor on R ``elapsed_s`` after a reset: decays geometrically from ``inflation`` to 1
+    over ``startup_s`` (a progressive update, while the prior is far wider than the
+    unscented linearisation holds)."""
+    left = 1.0 - elapsed_s / startup_s if startup_s > 0.0 else 0.0
+    return inflation ** left if left > 0.0 else 1.0

@@ -1,0 +1,65 @@
+"""The UKF's numerical safeguards, each against what it must do (twin/estimator_safety.py,
+the tempered start of twin/estimator_update.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from twin.estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
+from twin.estimator_update import tempering
+
+
+def test_tempering_decays_geometrically_to_one():
+    assert tempering(1e4, 0.0, 0.3) == pytest.approx(1e4)
+    assert tempering(1e4, 0.15, 0.3) == pytest.approx(100.0)  # half way: the square root
+    assert tempering(1e4, 0.3, 0.3) == 1.0
+    assert tempering(1e4, 5.0, 0.3) == 1.0
+    assert tempering(1e4, 0.0, 0.0) == 1.0  # no start-up phase
+
+
+def test_an_indefinite_covariance_is_made_positive_definite():
+    rng = np.random.default_rng(0)
+    v, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    p = (v * np.array([5.0, 3.0, 1.0, 0.5, -0.2, -1e-3])) @ v.T
+    fixed = symmetric_positive(p)
+    np.linalg.cholesky(fixed)  # raises if not positive definite
+    w = np.linalg.eigvalsh(fixed)
+    assert np.allclose(np.sort(w)[2:], [0.5, 1.0, 3.0, 5.0])  # the positive part is kept
+    good = (v * np.array([5.0, 3.0, 1.0, 0.5, 0.2, 0.1])) @ v.T
+    np.testing.assert_allclose(symmetric_positive(good), good, rtol=1e-12, atol=1e-15)
+
+
+def test_points_spread_is_bounded_about_their_mean():
+    rng = np.random.default_rng(1)
+    n = 9
+    wm = np.full(n, 1.0 / n)
+    pts = rng.normal(size=(n, 3)) * np.array([100.0, 1.0, 5.0]) + 7.0
+    mean0 = wm @ pts
+    cap = np.array([10.0, 10.0, 1.0])
+    assert contract_points(pts, wm, wm, cap)
+    std = np.sqrt(wm @ (pts - wm @ pts) ** 2)
+    np.testing.assert_allclose(wm @ pts, mean0)          # the mean stays
+    assert std[0] == pytest.approx(10.0) and std[2] == pytest.approx(1.0)
+    before = pts.copy()
+    assert not contract_points(pts, wm, wm, np.full(3, 1e3))  # within bounds: untouched
+    np.testing.assert_array_equal(pts, before)
+
+
+def test_reinflation_scales_variances_and_keeps_correlations():
+    p = np.array([[4.0, 1.0, 0.2], [1.0, 1.0, 0.1], [0.2, 0.1, 0.04]])
+    out = reinflated(p, 100.0, 2, prior_var=np.array([1.0]))
+    assert out[0, 0] == pytest.approx(400.0) and out[1, 1] == pytest.approx(100.0)
+    assert out[2, 2] == pytest.approx(1.0)  # capped at its prior
+    corr = out / np.sqrt(np.outer(np.diag(out), np.diag(out)))
+    np.testing.assert_allclose(corr, p / np.sqrt(np.outer(np.diag(p), np.diag(p))))
+
+
+def test_unusable_samples_are_marked_per_sample_and_channel():
+    block = np.ones((5, 4)) + np.arange(20).reshape(5, 4) * 0.01
+    block[1, 0] = np.nan
+    block[2, 1] = 1e9
+    block[:, 3] = 0.5  # a stuck channel
+    ok = usable_samples(block, 2e4)
+    assert not ok[1, 0] and not ok[2, 1] and not ok[:, 3].any()
+    assert ok[:, 2].all() and ok[0, 0] and ok[3, 1]
