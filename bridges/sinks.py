@@ -382,7 +382,7 @@ class RerunSink(_FileSink):
     footer and is compacted by :func:`bridges.rerun_log.optimize_rrd`, in a subprocess; a file
     over :data:`bridges.rerun_log.OPTIMIZE_MAX_BYTES` is left as written (complete, read by a
     scan; ``rerun rrd optimize`` adds the footer later). ``stream_file=False`` writes the
-    footer as it goes (memory grows with the chunks; no subprocess at close).
+    footer as it goes (memory grows with the chunks); its file is compacted at close too.
     """
 
     def __init__(self, *, rrd_path: str | os.PathLike[str] | None = None,
@@ -537,9 +537,8 @@ class RerunSink(_FileSink):
                 last = self._pieces.current
                 self._pieces.finish_current()
                 self._pieces.prune()
-                if self.split or self.stream_file:
-                    self._to_compact.append(last)
-                    self._compact_pending()
+                self._to_compact.append(last)
+                self._compact_pending()
 
 
 _STOP = object()

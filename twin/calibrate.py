@@ -41,21 +41,16 @@ from .loop import LoopConfig, TwinLoop
 from .model import (
     N_AUX,
     N_STATE,
-    NSEG,
     SEG_H,
-    SEG_PHI0,
     SEG_TIN0,
-    SEG_TIN1,
     SEG_TL0,
-    SEG_TL1,
     SEG_W0,
-    SEG_W1,
     build_model,
 )
 from .params import SystemParams
 from .signals import ACCEL_CHANNELS
 from .simulation import amplitude_spectrum, static_equilibrium
-from .tracking import TrackerOutput
+from .tracking import TrackerOutput, settling_segments
 
 MAX_CLEARANCE_UM = 1000.0
 """Above this a 'known clearance' is not a ball bearing's any more (BallBearing's bound)."""
@@ -121,20 +116,6 @@ def collect_drive(source) -> DriveData:
                      accel)
 
 
-def presettle_segments(seg: np.ndarray, duration_s: float) -> np.ndarray:
-    """Constant segments under ``seg``'s initial inputs, ending at its start angle."""
-    h = float(seg[SEG_H])
-    n = max(1, int(round(duration_s / h)))
-    w = float(seg[SEG_W0])
-    segs = np.empty((n, NSEG))
-    segs[:] = seg
-    segs[:, SEG_W1] = w
-    segs[:, SEG_TIN1] = seg[SEG_TIN0]
-    segs[:, SEG_TL1] = seg[SEG_TL0]
-    segs[:, SEG_PHI0] = seg[SEG_PHI0] - w * h * np.arange(n, 0, -1)
-    return segs
-
-
 def simulate_accel(params: SystemParams, drive: DriveData, clearance_m: float, *,
                    max_step_s: float, presettle_s: float) -> np.ndarray:
     """The model's gear-centre accelerations (n, 4) at the drive's sample instants."""
@@ -145,7 +126,7 @@ def simulate_accel(params: SystemParams, drive: DriveData, clearance_m: float, *
                                clearance_m)
     except RuntimeError:  # a trial point without a static balance: a huge residual
         return np.full((drive.segs.shape[0], 4), 1e6)
-    parts = [presettle_segments(first, presettle_s)] if presettle_s > 0 else []
+    parts = [settling_segments(first, presettle_s)] if presettle_s > 0 else []
     segs = np.ascontiguousarray(np.concatenate(parts + [drive.segs]))
     n = segs.shape[0]
     aux, st, acc = np.empty((n, N_AUX)), np.empty((n, N_STATE)), np.empty((n, 4))

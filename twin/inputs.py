@@ -23,17 +23,7 @@ import numpy as np
 from numba import njit
 
 from .drives import RPM_TO_RAD_S
-from .model import (
-    NSEG,
-    SEG_H,
-    SEG_PHI0,
-    SEG_TIN0,
-    SEG_TIN1,
-    SEG_TL0,
-    SEG_TL1,
-    SEG_W0,
-    SEG_W1,
-)
+from .layout import make_segments
 from .signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, TorqueSample
 
 
@@ -170,17 +160,13 @@ class DriveInputs:
         # between 1 kHz samples misses them by up to 1.7 N m, which moves the pinion by
         # about a micrometre; the cubic is within 0.01 N m.
         tq = self.torque.at(ends, base, cubic=True, upto_ns=self.torque.cover(int(times[-1])))
-        segs = np.empty((times.size, NSEG))
         h = (times - starts) * 1e-9
-        segs[:, SEG_H] = h
-        segs[:, SEG_W0], segs[:, SEG_W1] = w[:-1], w[1:]
-        segs[:, SEG_TIN0], segs[:, SEG_TIN1] = tq[:-1, 0], tq[1:, 0]
-        segs[:, SEG_TL0], segs[:, SEG_TL1] = tq[:-1, 1], tq[1:, 1]
         cum = np.cumsum(0.5 * (w[:-1] + w[1:]) * h)
         self._anchor_angle(t_start_ns, float(w[0]), base)
-        segs[:, SEG_PHI0] = self.phi + np.concatenate([[0.0], cum[:-1]])
+        phi0 = self.phi + np.concatenate([[0.0], cum[:-1]])
         self.phi += float(cum[-1])
-        return segs
+        return make_segments(h, phi0, w[:-1], w[1:], tq[:-1, 0], tq[1:, 0], tq[:-1, 1],
+                             tq[1:, 1])
 
     def prune(self, t_ns: int) -> None:
         """Forget what no block at or after ``t_ns`` needs."""

@@ -15,6 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from .integrate import run_segments
+from .layout import make_segments
 from .model import (
     A_ALPHA,
     A_B,
@@ -26,15 +27,11 @@ from .model import (
     A_L,
     N_AUX,
     N_STATE,
-    NSEG,
     SEG_H,
     SEG_PHI0,
     SEG_TIN0,
-    SEG_TIN1,
     SEG_TL0,
-    SEG_TL1,
     SEG_W0,
-    SEG_W1,
     Model,
 )
 from .signals import Estimate, TwinState
@@ -88,14 +85,9 @@ def settling_segments(seg: np.ndarray, duration_s: float) -> np.ndarray:
     vibration those inputs excite."""
     h = float(seg[SEG_H])
     n = max(1, int(round(duration_s / h)))
-    w = float(seg[SEG_W0])
-    segs = np.empty((n, NSEG))
-    segs[:] = seg
-    segs[:, SEG_W1] = w
-    segs[:, SEG_TIN1] = seg[SEG_TIN0]
-    segs[:, SEG_TL1] = seg[SEG_TL0]
-    segs[:, SEG_PHI0] = seg[SEG_PHI0] - w * h * np.arange(n, 0, -1)
-    return segs
+    w, t_in, t_l = float(seg[SEG_W0]), float(seg[SEG_TIN0]), float(seg[SEG_TL0])
+    return make_segments(np.full(n, h), seg[SEG_PHI0] - w * h * np.arange(n, 0, -1), w, w,
+                         t_in, t_in, t_l, t_l)
 
 
 class OpenLoopTracker:

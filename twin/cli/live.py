@@ -192,21 +192,12 @@ def live_views(logger, params: SystemParams, estimator: str):
 
 
 def close_sinks(sinks: list) -> None:
-    """Close every sink, then compact the .rrd files written (many small chunks otherwise)."""
+    """Close every sink (a Rerun sink compacts its files as it closes)."""
     for s in sinks:
         try:
             s.close()
         except Exception as exc:  # noqa: BLE001 - close the others anyway
             print(f"warning: closing {type(s).__name__} failed: {exc}", file=sys.stderr)
-    for s in sinks:
-        path = getattr(s, "rrd_path", None)
-        # a split log's pieces are compacted by the sink itself, one by one as they finish
-        if path and type(s).__name__ == "RerunSink" and not getattr(s, "split", False):
-            from bridges.rerun_log import optimize_rrd
-
-            if not optimize_rrd(path):
-                print(f"note: {path} left as written; `rerun rrd optimize {path} -o OUT` "
-                      "compacts it", file=sys.stderr)
 
 
 def setup_logging(verbose: bool) -> None:
