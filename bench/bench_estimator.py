@@ -292,7 +292,10 @@ def main(argv: list[str] | None = None) -> int:
     for item in args.set:
         k, v = item.split("=", 1)
         default = getattr(EstimatorTuning(), k)
-        changes[k] = type(default)(v) if not isinstance(default, str) else v
+        if isinstance(default, bool):
+            changes[k] = v.strip().lower() in ("1", "true", "yes", "on")
+        else:
+            changes[k] = type(default)(v) if not isinstance(default, str) else v
     tuning = dataclasses.replace(EstimatorTuning(), **changes)
     print("tuning:", {f.name: getattr(tuning, f.name) for f in dataclasses.fields(tuning)
                       if f.name in changes} or "defaults")

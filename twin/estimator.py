@@ -9,7 +9,8 @@ random walk relative. ``consider`` parameters are never updated (Schmidt): their
 uncertainty widens the clearance's instead of biasing it. The rigid rotation is prescribed by
 the speed stream.
 
-Cycle: every ``update_every_samples`` samples, one predict crosses them all (every sigma point
+Cycle: every ``update_every_samples`` samples (or so: a block is cut into cycles of about
+that many), one predict crosses them all (every sigma point
 in one compiled call, ``estimator_kernels.propagate_points``, each point with its own
 parameters; process noise is added before the propagation so that the predicted samples carry
 it). The update uses *every* accelerometer sample of the cycle: the stacked, whitened
@@ -44,6 +45,7 @@ from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoint
 from .estimator_update import (
     adapt_noise_variance,
     consider_update,
+    cycle_bounds,
     prior_std,
     process_noise,
     project_on_span,
@@ -163,6 +165,7 @@ class VirtualSensor:
         self._rejected_in_a_row = 0
         self._recovering_left = 0
         self._count = 0
+        self._cycles = 0
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
@@ -273,6 +276,9 @@ class VirtualSensor:
         try:
             ukf.Q = np.zeros((self.dim_x, self.dim_x))
             ukf.process_noise_before = self.process_noise(dt, float(segs[0, SEG_W0]))
+            base = ukf.points_fn.base
+            if isinstance(base, CachedSimplexSigmaPoints):
+                base.mirrored = self.tuning.alternate_simplex and self._cycles % 2 == 1
             ukf.predict(dt=dt, segs=segs)
             self._symmetrise()
             if not np.all(np.isfinite(ukf.x)) or not np.all(np.isfinite(ukf.P)):
@@ -323,8 +329,9 @@ class VirtualSensor:
             ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
             cnt.rejected_updates += 1
             self._rejected_in_a_row += 1
-            self.monitor.add(min(ratio, 10.0 * tu.nis_gate_ratio) if finite
-                             else 10.0 * tu.nis_gate_ratio)
+            # counted at the gate, the least it was: outliers are the gate's business, the
+            # window's a filter whose updates pass while it has lost the plant
+            self.monitor.add(gate)
             if self._rejected_in_a_row >= tu.max_rejections:
                 self._recover()
         else:
@@ -446,21 +453,18 @@ class VirtualSensor:
         segs = np.ascontiguousarray(segs, dtype=np.float64)
         accel = np.asarray(accel, dtype=np.float64)
         n = segs.shape[0]
-        k = self.tuning.update_every_samples
         out = TrackerOutput()
         self.cycle_estimates = []
         if self._cold and n > 0:
             self._presettle(segs[0])
             self._cold = False
-        i = 0
-        while i < n:
-            # cycles end on whole multiples of k samples since the reset, whatever the blocks
-            j = min(n, i + k - self._count % k)
+        bounds = cycle_bounds(n, self.tuning.update_every_samples)
+        for i, j in zip(bounds[:-1], bounds[1:], strict=True):
             aux = self._cycle(segs[i:j], accel[i:j], int(t_ns[j - 1]))
             self._count += j - i
+            self._cycles += 1
             out.states.append(twin_state_from(t_ns[j - 1], aux, self.state,
                                               self.last_estimate.bearing_clearance_m))
             self.cycle_estimates.append(self.last_estimate)
-            i = j
         out.estimate = self.last_estimate
         return out

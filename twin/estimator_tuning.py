@@ -35,6 +35,12 @@ class EstimatorTuning:
     sigma_points: str = "simplex"
     """Steady-state points: ``simplex`` (n + 1: the stepper's cost is per point) or
     ``merwe`` (2 n + 1)."""
+    alternate_simplex: bool = True
+    """Reflect the simplex points through the mean on every other prediction
+    (``CachedSimplexSigmaPoints.mirrored``): the simplex's third-moment error in the predicted
+    samples then alternates in sign instead of biasing the clearance. Without it, cycles of
+    100 samples with a 1.0 m/s^2 sensor biased the clearance by 0.5 um (2-sigma coverage
+    0.06); Merwe's symmetric points (twice as many) did not."""
     startup_sigma_points: str = "merwe"
     """Points while the uncertainty is large (for ``startup_s`` after a reset): filterpy's
     simplex puts one point sqrt(n) std out along the last direction, which at start-up led
@@ -53,17 +59,19 @@ class EstimatorTuning:
     covariance is positive semi-definite even where the points spread far beyond the
     linear range (start-up, tooth rattle)."""
     merwe_kappa: float = 0.0
-    update_every_samples: int = 40
-    """Accelerometer samples per predict/update cycle; every sample of the cycle enters its
-    update (stacked, projected on the sigma points' span: see ``twin.estimator``). 100 (one
-    cycle per 100-sample block) ran 1.5x faster end to end and as accurately at 0.1 m/s^2,
-    but with a 1.0 m/s^2 sensor it biased the clearance by 0.56 um after 1.5 s (2-sigma
-    coverage 0): kept at 40 until that is understood."""
-    sigma_max_step_s: float = 50e-6
-    """RK4 step of the sigma points (two per 10 kHz sample, plus the contact cuts). With every
-    sample in the update the discretisation error is what limits the filter: at 100 us the
-    residual no state explains was 0.37 m/s^2 (the sensor's 0.1 plus the points' own step
-    error), at 50 us with a 12.5 us reference it is the sensor's 0.10."""
+    update_every_samples: int = 100
+    """Accelerometer samples per predict/update cycle (each block is cut into cycles of about
+    this many, as equal as may be; a cycle never spans two blocks); every sample of the cycle
+    enters its update (stacked, projected on the sigma points' span: see
+    ``twin.estimator``). One cycle per 100-sample block: 40 took 1.5x as long end to end for
+    the same accuracy. (Before
+    ``alternate_simplex``, 100 biased the clearance by 0.5 um with a 1.0 m/s^2 sensor.)"""
+    sigma_max_step_s: float = 100e-6
+    """RK4 step of the sigma points (one per 10 kHz sample, plus the contact cuts). Their
+    common discretisation error is removed by the reference (``reference_max_step_s``); what
+    the coarse step leaves is in the differences between points, the sensitivities. 100 us
+    against 50 us (bench/bench_estimator.py --mismatch, 3500 rpm): the same clearance within
+    0.05 um and the same coverage, at 0.7x the cost of the points."""
     reference_max_step_s: float = 12.5e-6
     """Finer step of a reference trajectory from the prior mean (defect correction of the
     states and of every sample's accelerations); 0 disables it."""
@@ -76,7 +84,7 @@ class EstimatorTuning:
     """Random walk of ln(c) (wear, and the model's own errors along a speed change)."""
     clearance_model_std_m: float = 0.15e-6
     """The twin's own model error as a clearance std, added in quadrature to the filter's:
-    with the plant equal to the model, the twin's coarser steps (50 / 12.5 us against the
+    with the plant equal to the model, the twin's coarser steps (100 / 12.5 us against the
     plant's 5 us) move the clearance estimate by up to about 0.3 um at 3500 rpm, a bias the
     noise-only posterior does not know of (bench/bench_estimator.py)."""
     center_distance_model_std_m: float = 0.04e-6
@@ -100,7 +108,7 @@ class EstimatorTuning:
     accel_noise_std_m_per_s2: float = 0.2
     """Initial measurement noise std per channel; the filter then estimates it from the part
     of each cycle's residual that no state can explain (``noise_adapt_rate``)."""
-    noise_adapt_rate: float = 0.05
+    noise_adapt_rate: float = 0.12
     """Weight of each cycle's noise estimate in its running mean (0 keeps R fixed)."""
     noise_floor_m_per_s2: float = 0.02
     """Lower bound of the estimated noise std (the model's own discretisation error)."""
@@ -120,9 +128,11 @@ class EstimatorTuning:
     max_velocity_std_m_per_s: float = 0.5
     """Bounds of the coordinates' stds (a gear centre's vibration at the mesh frequency
     stays within tens of micrometres): see ``VirtualSensor._contract``."""
-    nis_window_updates: int = 100
+    nis_window_updates: int = 40
     """Updates in the windowed NIS ratio (NIS over its degrees of freedom: 1 when the filter is
-    consistent). ``max_rejections`` and ``recovery_updates`` are counted in updates too."""
+    consistent): 0.4 s of data at 100 samples a cycle. ``max_rejections`` and
+    ``recovery_updates`` are counted in updates too (0.08 s and 0.4 s), and
+    ``noise_adapt_rate`` weighs one update (a time constant of about 80 ms)."""
     nis_gate_ratio: float = 4.0
     """A single update whose NIS ratio exceeds this is rejected (chi-square with ~15 dof:
     p ~ 1e-7)."""
@@ -133,11 +143,11 @@ class EstimatorTuning:
     parameter_drift_sigmas: float = 3.0
     """Health is ``degraded`` while an estimated parameter lies this many prior stds from its
     nominal value: the model no longer describes the gearbox within its priors."""
-    max_rejections: int = 20
+    max_rejections: int = 8
     recovery_inflation: float = 100.0
     """Factor on the covariance of the coordinates, the clearance and the parameters when
     recovering (the parameters' variances capped at their priors)."""
-    recovery_updates: int = 100
+    recovery_updates: int = 40
     recovery_gate_factor: float = 25.0
     """Factor on ``nis_gate_ratio`` while recovering: the re-inflated filter must let the data
     in to find its way back (with the usual gate a support 20 % softer than the twin's kept

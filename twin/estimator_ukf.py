@@ -47,6 +47,13 @@ class CachedSimplexSigmaPoints(SimplexSigmaPoints):
     points are x + I^T U: the same numbers without rebuilding I.
     """
 
+    mirrored: bool = False
+    """Draw the points reflected through the mean (x - I^T U): the same mean and covariance,
+    third moments of the opposite sign. The simplex is not symmetric, so the unscented mean of
+    a nonlinear map carries a third-moment error; alternating the reflection from one
+    prediction to the next (a fixed-rotation case of the randomised unscented transform of
+    Straka, Dunik and Simandl 2014) makes it alternate in sign instead of adding up."""
+
     def __init__(self, n, alpha=1, sqrt_method=None, subtract=None):
         super().__init__(n, alpha=alpha, sqrt_method=sqrt_method, subtract=subtract)
         sqrt = self.sqrt
@@ -58,7 +65,8 @@ class CachedSimplexSigmaPoints(SimplexSigmaPoints):
         if self.n != np.size(x):
             raise ValueError(f"expected size(x) {self.n}, but size is {np.size(x)}")
         u = self.sqrt(np.atleast_2d(P))
-        return self.subtract(np.ravel(x)[None, :], -(self._unit @ u))
+        d = self._unit @ u
+        return self.subtract(np.ravel(x)[None, :], d if self.mirrored else -d)
 
 
 class PropagatedPoints:

@@ -123,3 +123,14 @@ def tempering(inflation: float, elapsed_s: float, startup_s: float) -> float:
     unscented linearisation holds)."""
     left = 1.0 - elapsed_s / startup_s if startup_s > 0.0 else 0.0
     return inflation ** left if left > 0.0 else 1.0
+
+
+def cycle_bounds(n: int, k: int) -> list[int]:
+    """Row bounds of the cycles of a block of ``n`` samples: round(n / k) cycles (at least
+    one), as equal as may be. A cycle never spans two blocks (its estimate is due when the
+    block is), and a block one sample short or long of k is one cycle, not one of k and one
+    of a single sample (a sensor delay re-stamps every block by a fraction of one)."""
+    if n <= 0:
+        return [0]
+    m = max(1, round(n / k))
+    return [round(n * c / m) for c in range(m + 1)]

@@ -135,7 +135,8 @@ class DriveInputs:
         return s is not None and q is not None and s >= t_ns and q >= t_ns
 
     def _anchor_angle(self, t_ns: int, w_at_t: float, base: int) -> None:
-        """Set the nominal angle at ``t_ns`` from the latest shaft angle at or before it.
+        """Set the nominal angle at ``t_ns`` from the latest shaft angle at or before it (or,
+        before the first, from the first).
 
         The speed is linear between speed samples, so the angle follows exactly from the
         anchor's angle and the trapezoid of the speeds at the anchor and at ``t_ns``. Without
@@ -143,8 +144,10 @@ class DriveInputs:
         """
         while len(self._angles) > 1 and self._angles[1][0] <= t_ns:
             self._angles.popleft()
-        if not self._angles or self._angles[0][0] > t_ns:
+        if not self._angles:
             return
+        # an anchor after t_ns (a first block that starts before the first speed sample, as
+        # one re-stamped for a sensor delay does) holds back along the same trapezoid
         t_k, angle_k = self._angles[0]
         w_k = float(self.speed.at(np.array([t_k], dtype=np.int64), base)[0, 0])
         self.phi = angle_k + 0.5 * (w_k + w_at_t) * (t_ns - t_k) * 1e-9

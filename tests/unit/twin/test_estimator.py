@@ -108,16 +108,19 @@ def test_converges_to_the_plants_clearance_and_centre_distance(converged):
     assert out.estimate is ests[-1]
 
 
-FIRST = int(round(CONVERGE_S / DT)) + 1
-"""Sample number of the first row after convergence. Cycles end on multiples of K samples
-and at the end of every block ``feed`` hands over (100 rows)."""
-
-
-def cycle_ends(a: int, b: int, whole: bool = False) -> list[int]:
-    """Rows in [a, b) that end a cycle (with ``whole``: whose cycle lies inside [a, b))."""
-    ends = [i for i in range(b) if (FIRST + i) % K == 0 or (i + 1) % 100 == 0]
-    starts = [0] + [e + 1 for e in ends[:-1]]
-    return [e for s, e in zip(starts, ends, strict=True) if e >= a and (not whole or s >= a)]
+def cycle_ends(a: int, b: int, whole: bool = False, block: int = 100) -> list[int]:
+    """Rows in [a, b) that end a cycle (with ``whole``: whose cycle lies inside [a, b)):
+    ``feed`` hands over blocks of ``block`` rows, and the filter cuts each into
+    round(block / K) cycles as equal as may be."""
+    n_cycles = max(1, round(block / K))
+    cuts = [round(block * c / n_cycles) for c in range(n_cycles + 1)]
+    ends, starts = [], []
+    for b0 in range(0, b, block):
+        for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+            starts.append(b0 + lo)
+            ends.append(b0 + hi - 1)
+    return [e for s, e in zip(starts, ends, strict=True)
+            if a <= e < b and (not whole or s >= a)]
 
 
 def _run_fault(converged, corrupt):
@@ -255,11 +258,15 @@ def noise_cases(model):
 
 def test_noisier_sensor_than_assumed_keeps_coverage(noise_cases):
     """The filter assumes 0.2 m/s^2; the sensor is 1.0. The noise is estimated from the
-    residual no state explains, and with every sample in the update the clearance at 1.0
+    residual no state explains (the sensor's noise and, in quadrature, the points' own step
+    error), and with every sample in the update the clearance at 1.0
     stays close to what it is at 0.1."""
+    model_residual = 0.07  # m/s^2, the sigma points' 100 us steps against the plant's 5 us
     s = {}
     for n, (est, ests, truth) in noise_cases.items():
-        assert est.noise_std_m_per_s2 == pytest.approx(np.full(4, n), rel=0.15)
+        noise = est.noise_std_m_per_s2
+        assert np.all(noise > 0.9 * n), noise
+        assert np.all(noise < 1.1 * np.hypot(n, model_residual)), noise
         s[n] = score(ests, truth, 17e-6, 1.0)
         print(f"noise {n}:", s[n])
         assert s[n]["c_cov"] >= 0.9 and s[n]["l_cov"] >= 0.85

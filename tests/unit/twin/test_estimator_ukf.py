@@ -53,6 +53,29 @@ def test_cached_simplex_points_are_filterpys():
     np.testing.assert_allclose(((pts - x).T * cached.Wc) @ (pts - x), p, atol=1e-10)
 
 
+
+def test_mirrored_simplex_keeps_two_moments_and_flips_the_third():
+    """Reflected through the mean, the simplex keeps mean and covariance, and the unscented
+    mean of a cubic (true mean 0 for a zero-mean Gaussian along any direction) changes sign,
+    so that alternating the two draws cancels the simplex's third-moment error."""
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(14, 14))
+    p = a @ a.T + 0.1 * np.eye(14)
+    x = np.zeros(14)
+    pts = CachedSimplexSigmaPoints(14)
+    plain = pts.sigma_points(x, p)
+    pts.mirrored = True
+    mirror = pts.sigma_points(x, p)
+    np.testing.assert_allclose(mirror, -plain, atol=1e-12)
+    np.testing.assert_allclose(pts.Wm @ mirror, x, atol=1e-12)
+    np.testing.assert_allclose(((mirror - x).T * pts.Wc) @ (mirror - x), p, atol=1e-10)
+    direction = rng.normal(size=14)
+    cubic_plain = pts.Wm @ (plain @ direction) ** 3
+    cubic_mirror = pts.Wm @ (mirror @ direction) ** 3
+    scale = float(direction @ p @ direction) ** 1.5
+    assert abs(cubic_plain) > 0.05 * scale  # the simplex's own third moment is not small
+    assert abs(cubic_plain + cubic_mirror) < 1e-9 * scale
+
 def test_robust_sqrt_is_an_upper_factor_and_survives_indefinite_matrices():
     rng = np.random.default_rng(4)
     a = rng.normal(size=(6, 6))
@@ -285,3 +308,19 @@ def test_parameter_roles_set_the_state(model):
     assert q[est.parameter_index["mesh_damping"]].max() == 0.0  # a consider state never walks
     sd = est.prior_std()
     assert sd[est.parameter_index["hertz_constant"]] == 0.4
+
+
+@pytest.mark.parametrize("k", [1, 40, 100, 250])
+def test_blocks_are_cut_into_nearly_equal_cycles(k):
+    """Every row in exactly one cycle, cycles within one row of each other in length and
+    about k long: a block one row short of k is one cycle, not k - 1 and 1."""
+    from twin.estimator_update import cycle_bounds
+
+    assert cycle_bounds(0, k) == [0]
+    for n in range(1, 1001):
+        b = np.array(cycle_bounds(n, k))
+        lengths = np.diff(b)
+        assert b[0] == 0 and b[-1] == n and lengths.min() >= 1
+        assert lengths.max() - lengths.min() <= 1
+        assert lengths.size == max(1, round(n / k))
+    assert cycle_bounds(99, 100) == [0, 99] and cycle_bounds(101, 100) == [0, 101]
