@@ -64,7 +64,7 @@ from .model import (
     Model,
     build_model,
 )
-from .parallel_kernels import propagate_points  # the points on both cores
+from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
 from .signals import Estimate
 from .simulation import static_equilibrium
@@ -459,12 +459,13 @@ class VirtualSensor:
             self._presettle(segs[0])
             self._cold = False
         bounds = cycle_bounds(n, self.tuning.update_every_samples)
-        for i, j in zip(bounds[:-1], bounds[1:], strict=True):
-            aux = self._cycle(segs[i:j], accel[i:j], int(t_ns[j - 1]))
-            self._count += j - i
-            self._cycles += 1
-            out.states.append(twin_state_from(t_ns[j - 1], aux, self.state,
-                                              self.last_estimate.bearing_clearance_m))
-            self.cycle_estimates.append(self.last_estimate)
+        with blas_on_one_thread():
+            for i, j in zip(bounds[:-1], bounds[1:], strict=True):
+                aux = self._cycle(segs[i:j], accel[i:j], int(t_ns[j - 1]))
+                self._count += j - i
+                self._cycles += 1
+                out.states.append(twin_state_from(t_ns[j - 1], aux, self.state,
+                                                  self.last_estimate.bearing_clearance_m))
+                self.cycle_estimates.append(self.last_estimate)
         out.estimate = self.last_estimate
         return out

@@ -11,6 +11,11 @@ The points are independent, so they split over threads; the compiled parts relea
   halves keeps a busy machine (a worker scheduled late) from making the caller wait.
 - ``"prange"``: numba's ``prange`` over the points (``parallel=True``), after the reference.
 
+``blas_on_one_thread()`` holds numpy's BLAS to one thread while the filter runs: its matrices
+are small (a QR of 400 x 15 a cycle), BLAS's own threads gain nothing there and then
+spin-wait on the cores the points need. Measured at 3500 rpm with both sinks on: CPU time per
+2 s of data 1.25 -> 0.90 s, the whole loop 2.3x -> 2.6x real time.
+
 ``configure(threads=1)`` (or ``TWIN_KERNEL_THREADS=1`` in the environment) is the serial kernel
 of ``twin.estimator_kernels`` itself. The default uses two threads when ``os.cpu_count()`` > 1.
 Every point's arithmetic is the serial kernel's, operation for operation: the results equal
@@ -19,6 +24,7 @@ the serial ones (``tests/unit/twin/test_parallel_kernels.py``).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import queue
@@ -26,6 +32,7 @@ import threading
 
 import numpy as np
 from numba import njit, prange
+from threadpoolctl import ThreadpoolController
 
 from . import estimator_kernels
 from .estimator_kernels import (
@@ -37,7 +44,7 @@ from .estimator_kernels import (
 from .integrate import advance_segment
 from .model import N_AUX, N_STATE
 
-__all__ = ["propagate_points", "configure", "threads", "scheme"]
+__all__ = ["propagate_points", "configure", "threads", "scheme", "blas_on_one_thread"]
 
 MIN_POINTS_PER_THREAD = 2
 """Below this many points a thread's hand-over costs more than it saves: serial; also the
@@ -78,6 +85,18 @@ def configure(threads: int | None = None, scheme: str | None = None) -> None:
         import numba
 
         numba.set_num_threads(min(_settings["threads"], numba.config.NUMBA_NUM_THREADS))
+
+
+_blas: ThreadpoolController | None = None
+
+
+def blas_on_one_thread() -> contextlib.AbstractContextManager:
+    """Context holding the BLAS libraries loaded in this process to one thread (see the
+    module docstring); a few microseconds to enter."""
+    global _blas
+    if _blas is None:  # made on first use, so that it finds the BLAS libraries loaded by then
+        _blas = ThreadpoolController()
+    return _blas.limit(limits=1, user_api="blas")
 
 
 def threads() -> int:
