@@ -45,6 +45,7 @@ from yardstick import yardstick_line, yardstick_s  # noqa: E402
 from bridges.sinks import McapSink, RerunSink  # noqa: E402
 from bridges.sources import McapSource, decode_input  # noqa: E402
 from twin import parallel_kernels  # noqa: E402
+from twin.estimator_tuning import EstimatorTuning  # noqa: E402
 from twin.loop import IterSource, OutputBatch, PacedSource, TwinLoop  # noqa: E402
 from twin.model import build_model  # noqa: E402
 from twin.params import song2025  # noqa: E402
@@ -208,11 +209,13 @@ def warm_messages(msgs: list) -> list:
     return warm
 
 
-def one_cycle_inputs(n_pts: int, k: int = 40):
-    """A cycle's kernel inputs from the UKF's own sigma points at start."""
+def one_cycle_inputs(n_pts: int, k: int | None = None):
+    """A cycle's kernel inputs from the UKF's own sigma points at start (k: the tuning's
+    samples per cycle)."""
     from twin.estimator import I_THETA, VirtualSensor
     from twin.model import NSEG
 
+    k = EstimatorTuning().update_every_samples if k is None else k
     p = song2025()
     lo = p.loads
     vs = VirtualSensor.from_params(p, lo.input_torque_mean_Nm, lo.load_torque_mean_Nm)
@@ -256,7 +259,7 @@ def time_propagation(repeats: int) -> list[str]:
                         ts.append(time.perf_counter() - t0)
                 res[label] = statistics.median(ts)
             s = res["serial"]
-            lines.append(f"propagate {n} {kind} points x 40 samples: serial "
+            lines.append(f"propagate {n} {kind} points x {args[3].shape[0]} samples: serial "
                          f"{s * 1e3:.2f} ms; 2 threads {res['2 threads'] * 1e3:.2f} ms "
                          f"(x{s / res['2 threads']:.2f}); prange {res['prange x2'] * 1e3:.2f} "
                          f"ms (x{s / res['prange x2']:.2f})")

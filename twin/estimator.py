@@ -233,11 +233,10 @@ class VirtualSensor:
     def _use_points(self, kind: str) -> None:
         """Switch to the filter of another sigma-point set, carrying the state over."""
         new, old = self._filters[kind], self.ukf
-        if new is old:
-            return
-        new.x, new.P = old.x.copy(), old.P.copy()
-        new.x_prior, new.P_prior = old.x_prior.copy(), old.P_prior.copy()
-        self.ukf = new
+        if new is not old:
+            new.x, new.P = old.x.copy(), old.P.copy()
+            new.x_prior, new.P_prior = old.x_prior.copy(), old.P_prior.copy()
+            self.ukf = new
 
     @property
     def points_kind(self) -> str:
