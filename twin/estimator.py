@@ -78,6 +78,7 @@ I_THETA = N_STATE
 LN_MIN, LN_MAX = -10.0, 4.0
 """Bounds of the logarithms seen by the model: a sigma point far out in the tail must not
 hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
+PUBLISHED_LN_MAX = LN_MAX + 3.0  # in the published clearance (11 mm): unphysical, finite
 PARAMETER_LN_BOUND = 1.5
 """Bound of ln(value / nominal) seen by the model (a factor 0.22-4.5): a sigma point in the
 tail must not hand the stepper a bearing or support so far off that its contact cuts take
@@ -173,8 +174,8 @@ class VirtualSensor:
 
     # -- the model through the filter's coordinates ------------------------------------------
 
-    def clearances_of(self, theta: np.ndarray) -> np.ndarray:
-        return self.tuning.clearance_prior_m * np.exp(np.clip(theta, LN_MIN, LN_MAX))
+    def clearances_of(self, theta: np.ndarray, ln_max: float = LN_MAX) -> np.ndarray:
+        return self.tuning.clearance_prior_m * np.exp(np.clip(theta, LN_MIN, ln_max))
 
     def constants_of(self, sigmas: np.ndarray) -> np.ndarray:
         """The model's packed constants of every point (rows), with its parameter factors."""
@@ -413,7 +414,8 @@ class VirtualSensor:
         ukf, tu = self.ukf, self.tuning
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         _, aux = self._outputs(pts, seg)
-        vals = np.column_stack((aux, self.clearances_of(pts[:, I_THETA])))
+        # unclipped at LN_MAX: one the data cannot bound (rattle) reads wide, not 546 +/- 0.15
+        vals = np.column_stack((aux, self.clearances_of(pts[:, I_THETA], PUBLISHED_LN_MAX)))
         mean, std = weighted_moments(vals, ukf.Wm, ukf.Wc)
         self.last_estimate = estimate_record(
             t_ns, mean, std, self.parameter_estimates(pts),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -294,3 +295,19 @@ def test_reinflation_covers_the_clearance_and_the_parameters(converged):
     est._derived(np.array(est.model.constant_segment(1e-4)), 0)
     assert est.last_estimate.bearing_clearance_std_m > 3 * c_std
     assert np.isfinite(est.last_estimate.nis)
+
+
+def test_a_clearance_past_the_models_bound_is_published_wide(converged):
+    """Where the data cannot bound the clearance (tooth rattle) ln c drifts past the bound the
+    model is given (546 um). The published sigma must then say so: the lognormal's own spread
+    (here c_prior e^5 = 1.5 mm with a relative sigma of 0.5), not the 0.15 um of the model's
+    clipped points."""
+    est = copy.deepcopy(converged[0])
+    est.ukf.x[I_THETA] = 5.0
+    est.ukf.P[I_THETA, :] = est.ukf.P[:, I_THETA] = 0.0
+    est.ukf.P[I_THETA, I_THETA] = 0.5 ** 2
+    est._derived(np.array(est.model.constant_segment(1e-4)), 0)
+    e = est.last_estimate
+    c = EstimatorTuning().clearance_prior_m * math.exp(5.0)
+    assert e.bearing_clearance_m == pytest.approx(c * math.exp(0.5 ** 2 / 2), rel=0.15)
+    assert e.bearing_clearance_std_m > 0.3 * c
