@@ -28,10 +28,12 @@ from yardstick import yardstick_line
 
 from twin.drives import Drive
 from twin.estimator import PARAMETER_COLUMNS, VirtualSensor
+from twin.estimator_sensor import ANGLE_PARAMETERS
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
 from twin.params import song2025
 from twin.plant import Plant
+from twin.sensors import SensorModel
 from twin.signals import AccelBlock, TruthState
 from twin.simulation import segment_table
 
@@ -48,6 +50,9 @@ class Scenario:
     plant_changes: dict = dataclasses.field(default_factory=dict)
     """Relative factors on the plant's parameters (dotted names), e.g. K_b x 1.05."""
     noise_m_per_s2: float = 0.1
+    sensor: dict = dataclasses.field(default_factory=dict)
+    """The plant's accelerometer faults (``twin.sensors.SensorModel`` fields; the twin
+    assumes ideal sensors)."""
 
 
 def scenarios(quick: bool) -> list[Scenario]:
@@ -88,8 +93,13 @@ def mismatch_scenarios(duration_s: float = 4.0) -> list[Scenario]:
                                                       **dict.fromkeys(SUP, 0.9)}, 0.2))
     for n in (0.3, 1.0):
         cases.append((f"noise {n:g}", {}, n))
-    return [Scenario(name, c, d, duration_s, plant_changes=ch, noise_m_per_s2=n)
-            for name, ch, n in cases]
+    out = [Scenario(name, c, d, duration_s, plant_changes=ch, noise_m_per_s2=n)
+           for name, ch, n in cases]
+    faults = {"accel gain x0.97": {"gain": (0.97,) * 4},
+              "accel gain x1.05": {"gain": (1.05,) * 4},
+              "accel axes turned 2 deg": {"misalignment_deg": (2.0, 2.0)},
+              "accel axes turned 3/-1 deg": {"misalignment_deg": (3.0, -1.0)}}
+    return out + [Scenario(n, c, d, duration_s, sensor=f) for n, f in faults.items()]
 
 
 def speed_scenarios(duration_s: float = 4.0) -> list[Scenario]:
@@ -130,7 +140,8 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
     twin_params = song2025()
     model = build_model(twin_params) if model is None else model
     plant = Plant(plant_params(sc), sc.drive, seed=seed, settle_s=SETTLE_S,
-                  accel_noise_rms_m_per_s2=sc.noise_m_per_s2)
+                  accel_noise_rms_m_per_s2=sc.noise_m_per_s2,
+                  sensor_model=SensorModel(**sc.sensor))
     dt = 1e-4
     # the plant's nominal angle at data time 0 (its settling starts at angle 0): the estimator
     # starts there, so that sample k ends its k-th segment and its update cycles end on the
@@ -169,7 +180,9 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
                 e = out.estimate
                 print(f"  t {t_ns[-1] * 1e-9:5.2f} c {e.bearing_clearance_m * 1e6:7.3f} "
                       f"+- {e.bearing_clearance_std_m * 1e6:6.3f} L {e.center_distance_m:.7f}"
-                      f"+-{e.center_distance_std_m * 1e6:.3f}um nis {e.nis:.2f} {e.health}")
+                      f"+-{e.center_distance_std_m * 1e6:.3f}um nis {e.nis:.2f} {e.health} "
+                      f"R {e.accel_noise_std_m_per_s2:.3f} " + " ".join(
+                          f"{k[:10]} {v:.4g}" for k, (v, _) in est.parameter_estimates().items()))
             for e in est.cycle_estimates:
                 rows.append((e.t_ns, e.center_distance_m, e.center_distance_std_m,
                              e.bearing_clearance_m, e.bearing_clearance_std_m, e.health,
@@ -202,7 +215,10 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
         "health_after_2s": {h: health[i2:].count(h) for h in sorted(set(health[i2:]))},
         "nis_final": float(rows[-1][6]),
         "noise_std": float(est.last_estimate.accel_noise_std_m_per_s2 or 0.0),
-        "parameters": {k: (v / est.model.P[PARAMETER_COLUMNS[k][0]], s / v)
+        # factors on the nominal values with relative stds; the sensor turns in degrees
+        "parameters": {k: ((math.degrees(v), math.degrees(s)) if k in ANGLE_PARAMETERS else
+                           (v / (est.model.P[PARAMETER_COLUMNS[k][0]]
+                                 if k in PARAMETER_COLUMNS else 1.0), s / v))
                        for k, (v, s) in est.parameter_estimates().items()},
         "cycle_ms": 1e3 * wall / max(1, len(rows)),
         "updates": est.counters.updates,
@@ -326,7 +342,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['health_after_2s']} rej {r['rejected']}/{r['updates']} | "
               f"RT x{r['realtime_factor']:.2f} (predict {r['predict_share']:.0%}, "
               f"{r['cycle_ms']:.2f} ms/cycle) | "
-              + " ".join(f"{k[:4]} x{v:.3f}+-{s:.1%}" for k, (v, s) in r["parameters"].items()),
+              + " ".join(f"{k.removeprefix('sensor_')[:7]} {v:.2f}+-{s:.2f} deg"
+                         if k in ANGLE_PARAMETERS else f"{k[:4]} x{v:.3f}+-{s:.1%}"
+                         for k, (v, s) in r["parameters"].items()),
               flush=True)
     if args.loop:
         r = run_loop(3500.0, 20e-6, args.duration or 3.0, tuning, model)

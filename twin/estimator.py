@@ -38,8 +38,9 @@ from filterpy.kalman import MerweScaledSigmaPoints
 
 from .estimator_health import FilterCounters, Health, NisMonitor
 from .estimator_kernels import outputs_of_points
-from .estimator_outputs import estimate_record, weighted_moments
+from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
 from .estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
+from .estimator_sensor import ANGLE_PARAMETERS, SENSOR_PARAMETERS, apply_sensor_states
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .estimator_update import (
@@ -85,7 +86,8 @@ tail must not hand the stepper a bearing or support so far off that its contact 
 thousands of steps a segment."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
-"""Packed constants scaled by each uncertain parameter's factor exp(theta)."""
+"""Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor gain
+scales the predicted samples instead (nominal 1)."""
 
 
 class VirtualSensor:
@@ -113,6 +115,10 @@ class VirtualSensor:
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
         self._consider = [self.parameter_index[n] for n in self.parameter_names
                           if roles[n] == "consider"]
+        # the sensor's states are only considered while starting: a far-off state must not
+        # be blamed on the sensor (at 1000 rpm the gain then settled 3 % off, for good)
+        self._held_starting = sorted(set(self._consider) | {
+            self.parameter_index[n] for n in SENSOR_PARAMETERS if n in self.parameter_index})
         self.dim_x = dim_x = I_THETA + 1 + len(self.parameter_names)
         dt = tu.update_every_samples * self.sample_period_s
         self._filters = {
@@ -182,7 +188,7 @@ class VirtualSensor:
         ps = np.repeat(self.model.P[None, :], sigmas.shape[0], axis=0)
         for name, i in self.parameter_index.items():
             f = np.exp(np.clip(sigmas[:, i], -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
-            for col in PARAMETER_COLUMNS[name]:
+            for col in PARAMETER_COLUMNS.get(name, ()):
                 ps[:, col] *= f
         return ps
 
@@ -201,6 +207,7 @@ class VirtualSensor:
         self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
         propagate_points(ys, ps, cl, segs, m.comp_p, m.comp_g, tu.sigma_max_step_s,
                          self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc)
+        apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
         self._contract(out)
@@ -316,9 +323,10 @@ class VirtualSensor:
         ratio = nis / dof
         cnt.updates += 1
         cnt.samples_used += m
-        if not self._recovering_left:
+        if not self._recovering_left and tu.noise_adapt_rate > 0.0:
             # the residual outside the span is noise unless the model has lost the plant
-            self._adapt_noise(e_perp, ok, mask, dof / m)
+            adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m,
+                                 tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
         finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
         # while starting or recovering the state is known to be far off: a gate would keep it
         # there
@@ -350,18 +358,11 @@ class VirtualSensor:
     def _starting(self) -> bool:
         return self._count * self.sample_period_s < self.tuning.startup_s
 
-    def _adapt_noise(self, e_perp: np.ndarray, ok: np.ndarray, mask: np.ndarray,
-                     span_share: float) -> None:
-        tu = self.tuning
-        if tu.noise_adapt_rate > 0.0:
-            adapt_noise_variance(self.noise_var, e_perp, ok, mask, span_share,
-                                 tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
-
     def _consider_step(self) -> None:
-        if self._consider:
+        held = self._held_starting if self._starting else self._consider
+        if held:
             ukf = self.ukf
-            ukf.x, ukf.P = consider_update(ukf.x_prior, ukf.P_prior, ukf.K, ukf.S, ukf.y,
-                                           self._consider)
+            ukf.x, ukf.P = consider_update(ukf.x_prior, ukf.P_prior, ukf.K, ukf.S, ukf.y, held)
 
     def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
         """Predict across ``segs``, update with all its samples; returns the posterior aux."""
@@ -397,17 +398,14 @@ class VirtualSensor:
     def parameter_estimates(self, points: np.ndarray | None = None
                             ) -> dict[str, tuple[float, float]]:
         """(value, std) of each uncertain parameter in the state, SI (K_b in N/m^1.5, the
-        support's x stiffness in N/m, c_m in N s/m): the unscented transform of exp(theta)
-        (through ``points``, the posterior's sigma points, when given)."""
+        support's x stiffness in N/m, c_m in N s/m, the gain as a factor, turns in rad): the
+        unscented transform of exp(theta) (through ``points``, the posterior's points)."""
         ukf = self.ukf
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P) if points is None else points
-        out = {}
-        for name, i in self.parameter_index.items():
-            v = self.model.P[PARAMETER_COLUMNS[name][0]] * np.exp(
-                np.clip(pts[:, i], -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
-            mean, std = weighted_moments(v[:, None], ukf.Wm, ukf.Wc)
-            out[name] = (float(mean[0]), float(std[0]))
-        return out
+        nominal = {n: self.model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0
+                   for n in self.parameter_index}
+        return parameter_moments(pts, self.parameter_index, nominal, ukf.Wm, ukf.Wc,
+                                 PARAMETER_LN_BOUND, ANGLE_PARAMETERS)
 
     def _derived(self, seg: np.ndarray, t_ns: int) -> np.ndarray:
         """Unscented transform of the model's outputs (and the clearance) through (x, P)."""

@@ -45,3 +45,19 @@ def estimate_record(t_ns: int, mean: np.ndarray, std: np.ndarray,
         support_stiffness_N_per_m=ks[0], support_stiffness_std_N_per_m=ks[1],
         accel_noise_std_m_per_s2=float(noise_std_m_per_s2),
     )
+
+
+def parameter_moments(points: np.ndarray, index: dict[str, int], nominal: dict[str, float],
+                      wm: np.ndarray, wc: np.ndarray, ln_bound: float,
+                      angles: tuple[str, ...] = ()) -> dict[str, tuple[float, float]]:
+    """(mean, std) of each parameter ``nominal[name] * exp(theta)`` (theta in column
+    ``index[name]`` of the sigma ``points``, clipped at +/-``ln_bound`` as the model sees it),
+    or of theta itself for the ``angles``: the unscented transform with weights ``wm``,
+    ``wc``."""
+    out = {}
+    for name, i in index.items():
+        v = (points[:, i] if name in angles
+             else nominal[name] * np.exp(np.clip(points[:, i], -ln_bound, ln_bound)))
+        mean, std = weighted_moments(v[:, None], wm, wc)
+        out[name] = (float(mean[0]), float(std[0]))
+    return out

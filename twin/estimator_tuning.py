@@ -22,10 +22,12 @@ from dataclasses import dataclass
 from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
-UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping")
-"""The model parameters the filter may carry (in state order after ln c):
-the driving bearing's Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness
-k_x = k_y (one common factor) and the mesh damping c_m (Appendix B)."""
+UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "sensor_gain",
+                        "sensor_turn_pinion", "sensor_turn_gear")
+"""The parameters the filter may carry (in state order after ln c): the driving bearing's
+Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness k_x = k_y (one common
+factor), the mesh damping c_m (Appendix B), the accelerometers' common gain and the turn of
+each gear's x-y sensor pair (``twin.estimator_sensor``)."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,23 @@ class EstimatorTuning:
     consider parameter its +/-30 % spread the points' predicted samples 100-fold beyond the
     noise, past where the unscented linearisation holds."""
     mesh_damping_walk_per_sqrt_s: float = 0.002
+    sensor_gain: str = "fixed"
+    sensor_gain_ln_std: float = 0.05
+    """Prior std of ln(gain) of the accelerometers after the twin's sensor corrections: +/-5 %
+    for an uncalibrated sensor (a datasheet's sensitivity tolerance). Fixed by default: at
+    3500 rpm the estimated gain is found to 0.1 % and the clearance stays put, but at
+    1000 rpm, in the state in any role (estimate or consider, prior 2 or 5 %), it settled
+    3 % off together with the damping and support (a common scale of the response) and the
+    clearance went 1-2 um off with health ``ok``. ``twin calibrate`` fits it instead."""
+    sensor_gain_walk_per_sqrt_s: float = 0.0
+    sensor_turn_pinion: str = "estimate"
+    sensor_turn_pinion_std_rad: float = 0.05
+    """Prior std of the turn of the pinion's x-y sensor pair about its axis (about 3 degrees:
+    a hand-mounted sensor). Angles, not logarithms: ``*_std_rad``."""
+    sensor_turn_pinion_walk_per_sqrt_s: float = 0.0
+    sensor_turn_gear: str = "estimate"
+    sensor_turn_gear_std_rad: float = 0.05
+    sensor_turn_gear_walk_per_sqrt_s: float = 0.0
     accel_noise_std_m_per_s2: float = 0.2
     """Initial measurement noise std per channel; the filter then estimates it from the part
     of each cycle's residual that no state can explain (``noise_adapt_rate``)."""
@@ -163,7 +182,7 @@ class EstimatorTuning:
             if getattr(self, name) not in PARAMETER_ROLES:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
                                      f"allowed {', '.join(PARAMETER_ROLES)}")
-            _check(f"{name}_ln_std", getattr(self, f"{name}_ln_std"), 0.0)
+            _check(self.prior_std_field(name), self.prior_std_of(name), 0.0)
             _check(f"{name}_walk_per_sqrt_s", getattr(self, f"{name}_walk_per_sqrt_s"), 0.0,
                    lo_open=False)
         for name in ("update_every_samples", "nis_window_updates", "max_rejections",
@@ -191,6 +210,15 @@ class EstimatorTuning:
                      "recovery_gate_factor",
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
             _check(name, getattr(self, name), 0.0)
+
+    @staticmethod
+    def prior_std_field(name: str) -> str:
+        """The field of an uncertain parameter's prior std: ``*_ln_std`` (a logarithm) or
+        ``*_std_rad`` (an angle)."""
+        return f"{name}_std_rad" if name.startswith("sensor_turn") else f"{name}_ln_std"
+
+    def prior_std_of(self, name: str) -> float:
+        return getattr(self, self.prior_std_field(name))
 
     def parameter_roles(self) -> dict[str, str]:
         """Role of each uncertain parameter, in state order."""

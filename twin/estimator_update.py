@@ -113,7 +113,7 @@ def prior_std(tu: EstimatorTuning, dim_x: int, parameter_index: dict[str, int]) 
     d[5:10] = tu.initial_velocity_std_m_per_s / tu.velocity_scale_m_per_s
     d[10] = tu.clearance_prior_std_m / tu.clearance_prior_m
     for name, i in parameter_index.items():
-        d[i] = getattr(tu, f"{name}_ln_std")
+        d[i] = tu.prior_std_of(name)
     return d
 
 

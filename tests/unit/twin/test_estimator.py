@@ -17,6 +17,7 @@ from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
 from twin.params import song2025
 from twin.plant import Plant
+from twin.sensors import SensorModel
 from twin.signals import AccelBlock, TruthState
 from twin.simulation import segment_table
 from twin.tracking import Tracker
@@ -35,14 +36,15 @@ def model():
 
 
 def plant_stream(clearance_m: float, rpm: float, duration_s: float, seed: int = 2,
-                 noise_m_per_s2: float = 0.1, **changes):
+                 noise_m_per_s2: float = 0.1, sensor: SensorModel | None = None, **changes):
     """Segments, sample times, accelerations and truth of the plant, as the loop would give;
-    ``changes``: the plant's parameters that differ from the twin's (dotted names, __ for .).
+    ``changes``: the plant's parameters that differ from the twin's (dotted names, __ for .);
+    ``sensor``: the plant's accelerometer faults.
     """
     p = song2025().replace(**{"bearing.clearance_m": clearance_m},
                            **{k.replace("__", "."): v for k, v in changes.items()})
     drive = Drive.from_params(p, speed_rpm=rpm)
-    plant = Plant(p, drive, seed=seed, settle_s=SETTLE_S,
+    plant = Plant(p, drive, seed=seed, settle_s=SETTLE_S, sensor_model=sensor,
                   accel_noise_rms_m_per_s2=noise_m_per_s2)
     _, phi0 = segment_table(drive, -SETTLE_S, int(round(SETTLE_S / DT)), DT, 0.0)
     t_ns, acc, truth = [], [], {}
@@ -311,3 +313,21 @@ def test_a_clearance_past_the_models_bound_is_published_wide(converged):
     c = EstimatorTuning().clearance_prior_m * math.exp(5.0)
     assert e.bearing_clearance_m == pytest.approx(c * math.exp(0.5 ** 2 / 2), rel=0.15)
     assert e.bearing_clearance_std_m > 0.3 * c
+
+
+def test_the_sensors_turns_are_estimated_not_blamed_on_the_clearance(model):
+    """Accelerometer pairs turned 3 and -1.5 degrees: before the turn states the clearance
+    went 2.4 um off for a 2 degree turn, with health ``ok``. The filter finds the turns
+    within their bands and the clearance stays; a 4 % gain, when the gain is estimated too
+    (it is fixed by default), is found as well at this speed."""
+    c_true = 17e-6
+    fault = SensorModel(gain=(1.04,) * 4, misalignment_deg=(3.0, -1.5))
+    tuning = EstimatorTuning(sensor_gain="estimate")
+    est, ests, truth = run_plant(model, c_true, 3500.0, 1.5, tuning=tuning, sensor=fault)
+    s = score(ests, truth, c_true, 1.0)
+    assert s["c_err"] < 0.5e-6 and s["c_cov"] >= 0.9 and s["l_rms"] < 0.1e-6
+    p = est.parameter_estimates()
+    for name, true in (("sensor_gain", 1.04), ("sensor_turn_pinion", math.radians(3.0)),
+                       ("sensor_turn_gear", math.radians(-1.5))):
+        value, std = p[name]
+        assert abs(value - true) < max(3 * std, 0.002 * abs(true)), (name, value, std)
