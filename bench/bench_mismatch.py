@@ -49,6 +49,8 @@ KB = 2e8
 SUPPORT = 1e8
 XI_M = 0.07
 EA = 20e-6
+TRUTH_RATE_HZ = 10_000.0
+"""The monitoring drives' truth at the accelerometer rate (see ``score``)."""
 CALIBRATION_FIT = (
     "bearing.hertz_constant", "driven_support.stiffness_x", "driven_support.stiffness_y",
     "gears.mesh_damping_ratio", "gears.ste_amplitude", "gears.mass_eccentricity_pinion",
@@ -141,10 +143,12 @@ def record_sensor_flags_supported(flags: list[str]) -> bool:
 
 
 def _record(case: Case, out: str, *, profile: str, speed: float, to_speed: float | None,
-            duration: float, clearance_um: float, seed: int) -> None:
+            duration: float, clearance_um: float, seed: int, truth_rate_hz: float = 1000.0
+            ) -> None:
     argv = ["record", "--profile", profile, "--speed-rpm", f"{speed:g}", "--duration-s",
             f"{duration:g}", "--bearing-clearance-um", f"{clearance_um:g}", "--seed", str(seed),
-            "--accel-noise-rms", f"{case.noise:g}", "--out", out, "--no-progress"]
+            "--accel-noise-rms", f"{case.noise:g}", "--truth-rate-hz", f"{truth_rate_hz:g}",
+            "--out", out, "--no-progress"]
     if to_speed is not None:
         argv += ["--to-speed-rpm", f"{to_speed:g}"]
     for s in case.sets:
@@ -193,7 +197,17 @@ def truth_of(path: str) -> dict[int, tuple[float, float]]:
 
 def score(estimates: list, truth: dict[int, tuple[float, float]], t_start_ns: int) -> dict:
     """The figures of one replay against the recorded truth (module docstring)."""
-    rows = [(e, truth[e.t_ns]) for e in estimates if e.t_ns in truth]
+    # a calibrated sensor delay re-stamps the blocks, so the estimates may fall between the
+    # truth's instants (recorded at the accelerometer rate): the nearest one within half a
+    # sample stands for it
+    t_truth = np.array(sorted(truth))
+    half_ns = 0.5e9 / TRUTH_RATE_HZ
+    rows = []
+    for e in estimates:
+        k = int(np.clip(np.searchsorted(t_truth, e.t_ns), 1, t_truth.size - 1))
+        k = k - 1 if abs(t_truth[k - 1] - e.t_ns) <= abs(t_truth[k] - e.t_ns) else k
+        if abs(int(t_truth[k]) - e.t_ns) <= half_ns:
+            rows.append((e, truth[int(t_truth[k])]))
     if not rows:
         return {"error": "no estimate at a truth instant"}
     t = np.array([e.t_ns - t_start_ns for e, _ in rows]) * 1e-9
@@ -241,7 +255,7 @@ def run_case(case: Case, fit: tuple[str, ...] = CALIBRATION_FIT) -> dict:
             mon = os.path.join(tmp, "monitor.mcap")
             _record(case, mon, profile=case.profile, speed=case.speed_rpm,
                     to_speed=case.to_speed_rpm, duration=4.0, clearance_um=case.clearance_um,
-                    seed=1)
+                    seed=1, truth_rate_hz=TRUTH_RATE_HZ)
             truth = truth_of(mon)
             t_start = min(truth)
             est, wall = replay(mon, "song2025")

@@ -65,6 +65,27 @@ def test_a_recording_holds_its_drive_truth_and_parameters(tmp_path):
     assert truths[-1].contact_ratio == pytest.approx(ms.contact_ratio, rel=1e-12)
 
 
+def test_the_truth_can_come_at_the_accelerometer_rate(tmp_path):
+    """--truth-rate-hz 10000: a truth at every accelerometer sample instant (what a scorer of
+    re-stamped estimates needs), the same truth values where the 1 kHz file has one, and
+    the rate in the recorded arguments; a rate that does not divide 1e9 ns is refused."""
+    fine = {s.t_ns: s for s in read_samples(_record(tmp_path, "f.mcap",
+                                                    ["--truth-rate-hz", "10000"]))
+            if isinstance(s, TruthState)}
+    coarse = {s.t_ns: s for s in read_samples(_record(tmp_path, "c.mcap"))
+              if isinstance(s, TruthState)}
+    accel = [s for s in read_samples(tmp_path / "f.mcap") if isinstance(s, AccelBlock)]
+    assert set(np.concatenate([b.times_ns() for b in accel]).tolist()) <= set(fine)
+    assert set(coarse) < set(fine) and len(fine) == 10 * (len(coarse) - 1) + 1
+    for t, s in coarse.items():
+        assert fine[t].center_distance_m == s.center_distance_m
+    args = json.loads(read_metadata(tmp_path / "f.mcap")["gear_twin"]["arguments"])
+    assert args["truth_rate_hz"] == 10000.0
+    assert "truth_rate_hz" not in json.loads(
+        read_metadata(tmp_path / "c.mcap")["gear_twin"]["arguments"])
+    assert main([*SHORT, "--truth-rate-hz", "3000", "--out", str(tmp_path / "x.mcap")]) == 2
+
+
 def test_rerun_log_agrees_with_the_mcap(tmp_path):
     rrd = tmp_path / "r.rrd"
     path = _record(tmp_path, "r.mcap", ["--rrd", str(rrd)])

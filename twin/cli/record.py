@@ -156,6 +156,9 @@ def add_parser(sub) -> None:
                    metavar="M_PER_S2", help="accelerometer white noise RMS (default 0.1 m/s^2)")
     p.add_argument("--accel-rate-hz", type=positive_float, default=10000.0,
                    help="accelerometer sample rate (default 10 kHz; must divide 1e9 ns)")
+    p.add_argument("--truth-rate-hz", type=positive_float, default=1000.0,
+                   help="rate of the /truth/state stream (default 1 kHz; a divisor of the "
+                        "accelerometer rate, up to it)")
     p.add_argument("--load-step", dest="load_steps", type=_load_step, action="append",
                    default=[], metavar="T_S:DT_NM",
                    help="add a load torque step at T_S s of DT_NM N m (repeatable)")
@@ -222,6 +225,8 @@ def recording_arguments(args: argparse.Namespace) -> dict:
             "seed", "parameters", "settings", "accel_noise_rms", "accel_rate_hz", "load_steps",
             "steady_torque", "settle_s", "max_step_us")
     out = {k: getattr(args, k) for k in keep}
+    if args.truth_rate_hz != 1000.0:  # only when given, as the sensor flags
+        out["truth_rate_hz"] = args.truth_rate_hz
     for k in SENSOR_FLAGS:  # only when given: an ideal sensor's file stays as it was
         value = getattr(args, k, None)
         if value is not None:
@@ -299,6 +304,7 @@ def _build_plant(args: argparse.Namespace, params: SystemParams, drive: Drive,
     """The simulated plant of the command line; a bad setting is a one-line error."""
     try:
         return Plant(params, drive, accel_rate_hz=args.accel_rate_hz,
+                     truth_rate_hz=args.truth_rate_hz,
                      accel_noise_rms_m_per_s2=args.accel_noise_rms, seed=args.seed,
                      max_step_s=args.max_step_us * 1e-6, settle_s=args.settle_s,
                      sensor_model=sensor)
