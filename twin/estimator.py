@@ -36,7 +36,7 @@ import time
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
-from .estimator_health import FilterCounters, Health, NisMonitor
+from .estimator_health import FilterCounters, Health, NisMonitor, ResidualWhiteness
 from .estimator_kernels import outputs_of_points
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
 from .estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
@@ -167,6 +167,7 @@ class VirtualSensor:
         self._y_ref = y.copy()
         tu = self.tuning
         self.monitor = NisMonitor(tu.nis_window_updates)
+        self.whiteness = ResidualWhiteness(tu.nis_window_updates)
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
         self.log_likelihood = 0.0
         self._rejected_in_a_row = 0
@@ -250,23 +251,18 @@ class VirtualSensor:
     def points_kind(self) -> str:
         return next(k for k, f in self._filters.items() if f is self.ukf)
 
-    def _symmetrise(self) -> None:
-        self.ukf.P = symmetric_positive(self.ukf.P)
-
     def _contract(self, points: np.ndarray) -> None:
         """Bound the propagated points' spread (``estimator_safety.contract_points``)."""
         tu, ukf = self.tuning, self.ukf
         if points.shape[0] != ukf.Wm.size:
             return  # not the filter's own points (a lone state propagated)
-        cap = np.concatenate((np.full(5, tu.max_position_std_m / tu.position_scale_m),
-                              np.full(5, tu.max_velocity_std_m_per_s
-                                      / tu.velocity_scale_m_per_s)))
+        cap = np.repeat([tu.max_position_std_m / tu.position_scale_m,
+                         tu.max_velocity_std_m_per_s / tu.velocity_scale_m_per_s], 5)
         if contract_points(points, ukf.Wm, ukf.Wc, cap):
             self.counters.contractions += 1
 
     def _recover(self) -> None:
-        """Distrust the estimate: re-inflate the covariance of everything, the logarithms'
-        variances capped at their priors (the data may have been misread for a while)."""
+        """Distrust the estimate: re-inflate P, the parameters' variances capped at priors."""
         tu, ukf = self.tuning, self.ukf
         ukf.P = reinflated(ukf.P, tu.recovery_inflation, I_THETA,
                            self.prior_std()[I_THETA:] ** 2)
@@ -287,7 +283,7 @@ class VirtualSensor:
             if isinstance(base, CachedSimplexSigmaPoints):
                 base.mirrored = self.tuning.alternate_simplex and self._cycles % 2 == 1
             ukf.predict(dt=dt, segs=segs)
-            self._symmetrise()
+            ukf.P = symmetric_positive(ukf.P)
             if not np.all(np.isfinite(ukf.x)) or not np.all(np.isfinite(ukf.P)):
                 raise FloatingPointError("non-finite prior")
             return True
@@ -327,6 +323,8 @@ class VirtualSensor:
             # the residual outside the span is noise unless the model has lost the plant
             adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m,
                                  tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
+        if not (self._recovering_left or self._starting) and dof < 0.5 * m:
+            self.whiteness.add(e_perp, mask, ok.shape)
         finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
         # while starting or recovering the state is known to be far off: a gate would keep it
         # there
@@ -346,7 +344,7 @@ class VirtualSensor:
             self._consider_step()
             self._rejected_in_a_row = 0
             self.monitor.add(ratio)
-            self._symmetrise()
+            ukf.P = symmetric_positive(ukf.P)
             self.log_likelihood += stacked_log_likelihood(nis, e_perp, ukf.S, self.noise_var, ok)
         if self._recovering_left > 0:
             self._recovering_left -= 1
@@ -382,9 +380,11 @@ class VirtualSensor:
     def health(self) -> Health:
         if self._recovering_left > 0:
             return Health.RECOVERING
-        if self._rejected_in_a_row > 0 or self.monitor.mean() > self.tuning.nis_degraded_ratio:
+        tu = self.tuning
+        if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
+                or self.whiteness.worst() > tu.residual_correlation_degraded):
             return Health.DEGRADED
-        limit = self.tuning.parameter_drift_sigmas * self.prior_std()
+        limit = tu.parameter_drift_sigmas * self.prior_std()
         for i in self.parameter_index.values():
             if abs(self.ukf.x[i]) > limit[i]:
                 return Health.DEGRADED

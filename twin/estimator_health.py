@@ -5,7 +5,14 @@ its degrees of freedom. For a consistent filter its expectation is 1, whatever t
 samples a cycle stacks, so the thresholds mean the same at every speed and cycle length. The
 measurement noise is estimated from the part of each cycle's residual no state can explain
 (``twin.estimator``), so a noisier sensor does not read as an inconsistency, while a model
-that cannot follow the gearbox does.
+that cannot follow the gearbox does. But an adapted noise can also swallow a model error: a
+plant the model cannot follow shows up as a larger noise estimate, and the NIS ratio stays
+near 1. ``ResidualWhiteness`` tells the two apart: a sensor's noise is white, what the model
+misses is not (it follows the mesh and the shaft). Measured (3500 rpm, lag-1
+autocorrelation of the residual, per channel): -0.03..-0.09 with the plant equal to the
+model at 0.1 and 1.0 m/s^2 of noise; 0.31-0.37 with accelerometers 5 % hot (the noise
+estimate rose 100-fold on the y channels while health read ``ok``), 0.77 with 20 um of mass
+eccentricity.
 """
 
 from __future__ import annotations
@@ -13,6 +20,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
+
+import numpy as np
 
 
 class Health(StrEnum):
@@ -57,6 +66,36 @@ class NisMonitor:
         if not self._values:
             return self.last
         return max(self._sum, 0.0) / len(self._values)
+
+
+class ResidualWhiteness:
+    """Lag-1 autocorrelation of each channel's residual outside the span (what no state
+    explains), an exponential mean over about ``window`` updates; ``worst`` is the largest
+    magnitude over the channels, 0 until a window's worth has come in."""
+
+    def __init__(self, window: int, channels: int = 4) -> None:
+        self.rate = 1.0 / window
+        self.window = window
+        self.value = np.zeros(channels)
+        self.count = 0
+
+    def add(self, e_perp: np.ndarray, mask: np.ndarray, shape: tuple[int, int]) -> None:
+        """One update's residual ``e_perp`` at the ``mask`` (raveled ``shape`` = (k, ch))."""
+        full = np.zeros(mask.size)
+        full[mask] = e_perp
+        x = full.reshape(shape)
+        den = np.sum(x * x, axis=0)
+        r = np.sum(x[1:] * x[:-1], axis=0) / np.where(den > 0.0, den, 1.0)
+        self.count += 1
+        w = max(self.rate, 1.0 / self.count)  # a plain mean until the window is full
+        self.value += w * (r - self.value)
+
+    def worst(self) -> float:
+        return float(np.max(np.abs(self.value))) if self.count >= self.window else 0.0
+
+    def clear(self) -> None:
+        self.value[:] = 0.0
+        self.count = 0
 
 
 @dataclass

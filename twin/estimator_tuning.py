@@ -157,6 +157,10 @@ class EstimatorTuning:
     p ~ 1e-7)."""
     nis_degraded_ratio: float = 1.6
     """Health is ``degraded`` while the windowed NIS ratio exceeds this."""
+    residual_correlation_degraded: float = 0.2
+    """Health is ``degraded`` while the windowed lag-1 autocorrelation of the residual no
+    state explains exceeds this in magnitude on any channel (``ResidualWhiteness``: white
+    sensor noise gives -0.03..-0.09, a model that misses the plant 0.3 and more)."""
     nis_recover_ratio: float = 4.0
     """A windowed NIS ratio above this re-inflates the covariance (``recovering``)."""
     parameter_drift_sigmas: float = 3.0
@@ -207,6 +211,7 @@ class EstimatorTuning:
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
                      "max_position_std_m", "max_velocity_std_m_per_s",
                      "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
+                     "residual_correlation_degraded",
                      "recovery_gate_factor",
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
             _check(name, getattr(self, name), 0.0)

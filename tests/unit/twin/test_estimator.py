@@ -331,3 +331,16 @@ def test_the_sensors_turns_are_estimated_not_blamed_on_the_clearance(model):
                        ("sensor_turn_gear", math.radians(-1.5))):
         value, std = p[name]
         assert abs(value - true) < max(3 * std, 0.002 * abs(true)), (name, value, std)
+
+
+def test_a_hot_accelerometer_is_not_ok_when_the_gain_is_not_estimated(model):
+    """Accelerometers 5 % hot with the gain fixed (the default): the filter explains it with a
+    clearance 3.6 um off and a 100-fold noise estimate, so that the NIS ratio stays near 1;
+    the residual's structure gives it away (``ResidualWhiteness``), and health says
+    ``degraded`` instead of ``ok``."""
+    est, ests, truth = run_plant(model, 17e-6, 3500.0, 1.5,
+                                 sensor=SensorModel(gain=(1.05,) * 4))
+    late = [x for x in ests if x.t_ns >= 1.0e9]
+    assert abs(late[-1].bearing_clearance_m - 17e-6) > 2 * late[-1].bearing_clearance_std_m
+    assert est.whiteness.worst() > EstimatorTuning().residual_correlation_degraded
+    assert all(x.health != "ok" for x in late)

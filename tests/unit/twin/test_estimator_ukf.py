@@ -325,3 +325,27 @@ def test_blocks_are_cut_into_nearly_equal_cycles(k):
         assert lengths.max() - lengths.min() <= 1
         assert lengths.size == max(1, round(n / k))
     assert cycle_bounds(99, 100) == [0, 99] and cycle_bounds(101, 100) == [0, 101]
+
+
+def test_residual_whiteness_tells_sensor_noise_from_what_the_model_misses():
+    """White noise: lag-1 autocorrelation within a few 1/sqrt(k) of 0; a residual that
+    follows the mesh (a sinusoid in noise, as a model error is) is far from it. Nothing is
+    reported before a window's worth; masked-out samples do not count."""
+    from twin.estimator_health import ResidualWhiteness
+
+    rng = np.random.default_rng(11)
+    k, window = 100, 40
+    white, tonal = ResidualWhiteness(window), ResidualWhiteness(window)
+    mask = np.ones(k * 4, dtype=bool)
+    mask[4 * 10:4 * 12] = False  # two samples unusable
+    t = np.arange(k)[:, None]
+    for i in range(window):
+        assert white.worst() == 0.0
+        noise = rng.normal(size=(k, 4))
+        white.add(noise.ravel()[mask], mask, (k, 4))
+        tone = np.sin(2 * np.pi * 0.07 * t + i) + 0.3 * noise
+        tonal.add(tone.ravel()[mask], mask, (k, 4))
+    assert white.worst() < 4.0 / np.sqrt(k * window)
+    assert tonal.worst() > 0.7
+    tonal.clear()
+    assert tonal.worst() == 0.0
