@@ -86,8 +86,8 @@ tail must not hand the stepper a bearing or support so far off that its contact 
 thousands of steps a segment."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
-"""Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor gain
-scales the predicted samples instead (nominal 1)."""
+"""Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
+states act on the predicted samples instead (``twin.estimator_sensor``)."""
 
 
 class VirtualSensor:
@@ -115,8 +115,8 @@ class VirtualSensor:
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
         self._consider = [self.parameter_index[n] for n in self.parameter_names
                           if roles[n] == "consider"]
-        # the sensor's states are only considered while starting: a far-off state must not
-        # be blamed on the sensor (at 1000 rpm the gain then settled 3 % off, for good)
+        # the sensor's states are only considered while starting: a start state far off the
+        # plant must not be blamed on the sensor
         self._held_starting = sorted(set(self._consider) | {
             self.parameter_index[n] for n in SENSOR_PARAMETERS if n in self.parameter_index})
         self.dim_x = dim_x = I_THETA + 1 + len(self.parameter_names)
