@@ -40,7 +40,7 @@ from .estimator_health import FilterCounters, Health, NisMonitor, ResidualWhiten
 from .estimator_kernels import outputs_of_points
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
 from .estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
-from .estimator_sensor import ANGLE_PARAMETERS, SENSOR_PARAMETERS, apply_sensor_states
+from .estimator_sensor import ANGLE_PARAMETERS, apply_sensor_states
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .estimator_update import (
@@ -115,10 +115,6 @@ class VirtualSensor:
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
         self._consider = [self.parameter_index[n] for n in self.parameter_names
                           if roles[n] == "consider"]
-        # the sensor's states are only considered while starting: a start state far off the
-        # plant must not be blamed on the sensor
-        self._held_starting = sorted(set(self._consider) | {
-            self.parameter_index[n] for n in SENSOR_PARAMETERS if n in self.parameter_index})
         self.dim_x = dim_x = I_THETA + 1 + len(self.parameter_names)
         dt = tu.update_every_samples * self.sample_period_s
         self._filters = {
@@ -335,9 +331,9 @@ class VirtualSensor:
             ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
             cnt.rejected_updates += 1
             self._rejected_in_a_row += 1
-            # counted at the gate, the least it was: outliers are the gate's business, the
+            # counted at the usual gate: outliers are the gate's business, the
             # window's a filter whose updates pass while it has lost the plant
-            self.monitor.add(gate)
+            self.monitor.add(tu.nis_gate_ratio)
             if self._rejected_in_a_row >= tu.max_rejections:
                 self._recover()
         else:
@@ -357,10 +353,10 @@ class VirtualSensor:
         return self._count * self.sample_period_s < self.tuning.startup_s
 
     def _consider_step(self) -> None:
-        held = self._held_starting if self._starting else self._consider
-        if held:
+        if self._consider:
             ukf = self.ukf
-            ukf.x, ukf.P = consider_update(ukf.x_prior, ukf.P_prior, ukf.K, ukf.S, ukf.y, held)
+            ukf.x, ukf.P = consider_update(ukf.x_prior, ukf.P_prior, ukf.K, ukf.S, ukf.y,
+                                           self._consider)
 
     def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
         """Predict across ``segs``, update with all its samples; returns the posterior aux."""

@@ -71,7 +71,8 @@ class NisMonitor:
 class ResidualWhiteness:
     """Lag-1 autocorrelation of each channel's residual outside the span (what no state
     explains), an exponential mean over about ``window`` updates; ``worst`` is the largest
-    magnitude over the channels, 0 until a window's worth has come in."""
+    magnitude over the channels, 0 until a quarter window has come in (10 updates of 100
+    samples already pin a lag-1 autocorrelation to about 0.03)."""
 
     def __init__(self, window: int, channels: int = 4) -> None:
         self.rate = 1.0 / window
@@ -91,7 +92,8 @@ class ResidualWhiteness:
         self.value += w * (r - self.value)
 
     def worst(self) -> float:
-        return float(np.max(np.abs(self.value))) if self.count >= self.window else 0.0
+        return (float(np.max(np.abs(self.value))) if self.count >= max(1, self.window // 4)
+                else 0.0)
 
     def clear(self) -> None:
         self.value[:] = 0.0
