@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .estimator_sensor import ANGLE_PARAMETERS
 from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
@@ -220,7 +221,7 @@ class EstimatorTuning:
     def prior_std_field(name: str) -> str:
         """The field of an uncertain parameter's prior std: ``*_ln_std`` (a logarithm) or
         ``*_std_rad`` (an angle)."""
-        return f"{name}_std_rad" if name.startswith("sensor_turn") else f"{name}_ln_std"
+        return f"{name}_std_rad" if name in ANGLE_PARAMETERS else f"{name}_ln_std"
 
     def prior_std_of(self, name: str) -> float:
         return getattr(self, self.prior_std_field(name))

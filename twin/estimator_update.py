@@ -106,8 +106,8 @@ def stacked_log_likelihood(nis: float, e_perp: np.ndarray, s: np.ndarray,
 
 
 def prior_std(tu: EstimatorTuning, dim_x: int, parameter_index: dict[str, int]) -> np.ndarray:
-    """Prior std of every state of the filter: scaled coordinates, ln c, then the
-    logarithms of the uncertain parameters at ``parameter_index``."""
+    """Prior std of every state of the filter: scaled coordinates, ln c, then the uncertain
+    parameters at ``parameter_index`` (logarithms, or angles for the sensor turns)."""
     d = np.empty(dim_x)
     d[:5] = tu.initial_position_std_m / tu.position_scale_m
     d[5:10] = tu.initial_velocity_std_m_per_s / tu.velocity_scale_m_per_s
