@@ -39,7 +39,13 @@ from filterpy.kalman import MerweScaledSigmaPoints
 from .estimator_health import FilterCounters, Health, NisMonitor, ResidualWhiteness
 from .estimator_kernels import outputs_of_points
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
-from .estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
+from .estimator_safety import (
+    contract_points,
+    physical,
+    reinflated,
+    symmetric_positive,
+    usable_samples,
+)
 from .estimator_sensor import ANGLE_PARAMETERS, apply_sensor_states
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
@@ -53,18 +59,7 @@ from .estimator_update import (
     stacked_log_likelihood,
     tempering,
 )
-from .model import (
-    CM,
-    KB,
-    KXG,
-    KYG,
-    N_AUX,
-    N_STATE,
-    SEG_H,
-    SEG_W0,
-    Model,
-    build_model,
-)
+from .model import CM, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
 from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
 from .signals import Estimate
@@ -109,6 +104,7 @@ class VirtualSensor:
         self.sample_period_s = float(sample_period_s)
         self.scale = np.concatenate((np.full(5, tu.position_scale_m),
                                      np.full(5, tu.velocity_scale_m_per_s)))
+        self._shift_bound, self._state_bound = tu.reference_shift_bound(), tu.state_bound()
         roles = tu.parameter_roles()
         self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
         """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
@@ -202,8 +198,10 @@ class VirtualSensor:
         p_ref = self.constants_of(mean)[0]
         c_ref = float(self.clearances_of(mean[:, I_THETA])[0])
         self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
-        propagate_points(ys, ps, cl, segs, m.comp_p, m.comp_g, tu.sigma_max_step_s,
-                         self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc)
+        if not propagate_points(ys, ps, cl, segs, m.comp_p, m.comp_g, tu.sigma_max_step_s,
+                                self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc,
+                                self._shift_bound) and tu.reference_max_step_s > 0.0:
+            self.counters.reference_skips += 1
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
@@ -280,8 +278,9 @@ class VirtualSensor:
                 base.mirrored = self.tuning.alternate_simplex and self._cycles % 2 == 1
             ukf.predict(dt=dt, segs=segs)
             ukf.P = symmetric_positive(ukf.P)
-            if not np.all(np.isfinite(ukf.x)) or not np.all(np.isfinite(ukf.P)):
-                raise FloatingPointError("non-finite prior")
+            if not physical(ukf.x, self.scale, self._state_bound) or not np.all(
+                    np.isfinite(ukf.P)):
+                raise FloatingPointError("non-finite or non-physical prior")
             return True
         except (np.linalg.LinAlgError, FloatingPointError, ValueError):
             # start again from the last good posterior, propagated alone, with a wide P
@@ -321,7 +320,7 @@ class VirtualSensor:
                                  tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape)
-        finite = np.all(np.isfinite(ukf.x)) and np.all(np.isfinite(ukf.P))
+        finite = physical(ukf.x, self.scale, self._state_bound) and np.all(np.isfinite(ukf.P))
         # while starting or recovering the state is known to be far off: a gate would keep it
         # there
         lost = self._recovering_left > 0 or self._starting

@@ -112,5 +112,7 @@ class FilterCounters:
     numerical_failures: int = 0
     contractions: int = 0
     """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
+    reference_skips: int = 0
+    """Predictions without the reference's correction (its shift out of bounds)."""
     predict_wall_s: float = 0.0
     update_wall_s: float = 0.0

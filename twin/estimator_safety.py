@@ -16,6 +16,14 @@ def usable_samples(block: np.ndarray, limit: float) -> np.ndarray:
     return ok
 
 
+def physical(x: np.ndarray, scale: np.ndarray, bound: np.ndarray) -> bool:
+    """Whether the model coordinates of the filter state ``x`` (scaled by ``scale``) are
+    finite and within ``bound`` (SI): a mean beyond it is no state of the gearbox, and the
+    stepper would crawl through it."""
+    y = x[:scale.size] * scale
+    return bool(np.all(np.isfinite(x)) and np.all(np.abs(y) <= bound))
+
+
 def symmetric_positive(p: np.ndarray) -> np.ndarray:
     """``p`` made symmetric and, where the unscented transform left it indefinite (points
     spread far beyond the linear range), positive definite: its negative eigenvalues raised

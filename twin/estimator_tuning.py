@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .estimator_sensor import ANGLE_PARAMETERS
 from .params import ParameterError, _check
 
@@ -78,6 +80,12 @@ class EstimatorTuning:
     reference_max_step_s: float = 12.5e-6
     """Finer step of a reference trajectory from the prior mean (defect correction of the
     states and of every sample's accelerations); 0 disables it."""
+    reference_max_shift_m: float = 10e-6
+    reference_max_shift_m_per_s: float = 0.1
+    """The correction is skipped for a cycle whose fine-minus-coarse shift at the end exceeds
+    these in any position or velocity (``parallel_kernels.propagate_points``): from 300 to
+    3500 rpm it stays below 1.6 um and 0.016 m/s, in tooth rattle at 6000 rpm it is 100-260 um
+    and 0.3-0.7 m/s, no discretisation error."""
     position_scale_m: float = 1e-6
     velocity_scale_m_per_s: float = 1e-3
     clearance_prior_m: float = 10e-6
@@ -211,11 +219,21 @@ class EstimatorTuning:
                      "process_accel_std_m_per_s2", "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
                      "max_position_std_m", "max_velocity_std_m_per_s",
-                     "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
-                     "residual_correlation_degraded",
+                     "reference_max_shift_m", "reference_max_shift_m_per_s", "nis_gate_ratio",
+                     "nis_degraded_ratio", "nis_recover_ratio", "residual_correlation_degraded",
                      "recovery_gate_factor",
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
             _check(name, getattr(self, name), 0.0)
+
+    def state_bound(self) -> np.ndarray:
+        """A filter mean beyond 100 times ``max_position_std_m`` / ``max_velocity_std_m_per_s``
+        (5 mm, 50 m/s) is no state of a gearbox: such a prior or posterior is refused."""
+        return 100.0 * np.repeat([self.max_position_std_m, self.max_velocity_std_m_per_s], 5)
+
+    def reference_shift_bound(self) -> np.ndarray:
+        """The reference's largest shift per model coordinate (five positions, then five
+        velocities), SI."""
+        return np.repeat([self.reference_max_shift_m, self.reference_max_shift_m_per_s], 5)
 
     @staticmethod
     def prior_std_field(name: str) -> str:

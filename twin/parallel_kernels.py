@@ -11,6 +11,9 @@ The points are independent, so they split over threads; the compiled parts relea
   halves keeps a busy machine (a worker scheduled late) from making the caller wait.
 - ``"prange"``: numba's ``prange`` over the points (``parallel=True``), after the reference.
 
+The reference's correction is added only while its shift stays within ``max_shift``
+(``propagate_points``).
+
 ``blas_on_one_thread()`` holds numpy's BLAS to one thread while the filter runs: its matrices
 are small (a QR of 400 x 15 a cycle), BLAS's own threads gain nothing there and then
 spin-wait on the cores the points need. Measured at 3500 rpm with both sinks on: CPU time per
@@ -144,24 +147,15 @@ def _workers(n: int) -> _Workers:
 # -- compiled parts (GIL released) -----------------------------------------------------------
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _propagate_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref, P_ref,
-                      clearance_ref, ref_step, acc):
-    k = segs.shape[0]
-    d_acc = np.zeros((k, 4))
-    d_end = np.zeros(N_STATE)
-    if ref_step > 0.0:
-        reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
-                             ref_step, d_acc, d_end)
+def _advance_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc):
     for n in prange(ys.shape[0]):
         dyn = np.empty(N_STATE)
         auxn = np.empty(N_AUX)
-        for i in range(k):
+        for i in range(segs.shape[0]):
             advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
             _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
             for c in range(4):
-                acc[n, i, c] = dyn[5 + c] + d_acc[i, c]
-        for j in range(N_STATE):
-            ys[n, j] += d_end[j]
+                acc[n, i, c] = dyn[5 + c]
 
 
 # -- the entry point ---------------------------------------------------------------------------
@@ -205,31 +199,55 @@ def chunk_bounds(n_pts: int, n_threads: int) -> list[int]:
     return list(range(0, n_pts, size)) + [n_pts]
 
 
+def shift_within(d_end: np.ndarray, max_shift: np.ndarray | None) -> bool:
+    """Whether the reference's fine-minus-coarse shift at the end of the cycle stays within
+    ``max_shift`` in every coordinate (always, without a bound)."""
+    return max_shift is None or bool(np.all(np.abs(d_end) <= max_shift))
+
+
 def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs: np.ndarray,
                      comp_p: np.ndarray, comp_g: np.ndarray, max_step: float,
                      y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: float,
-                     ref_step: float, acc: np.ndarray) -> None:
+                     ref_step: float, acc: np.ndarray,
+                     max_shift: np.ndarray | None = None) -> bool:
     """``twin.estimator_kernels.propagate_points`` on ``threads()`` threads (see there for the
-    arguments): the N rows of ``ys`` advanced in place, ``acc`` (N, k, 4) filled."""
+    arguments): the N rows of ``ys`` advanced in place, ``acc`` (N, k, 4) filled.
+
+    Returns whether the reference's correction was applied. With ``max_shift`` (N_STATE) it
+    is applied only while its shift at the end stays within it: a defect correction assumes
+    the coarse and fine trajectories are neighbours, and where the vibration is chaotic
+    (tooth rattle at 6000 rpm: shifts of 100-260 um a cycle, against at most 1.6 um from 300
+    to 3500 rpm) the shift is no discretisation error and, added to every point cycle after
+    cycle, threw the mean out by metres.
+    """
     args = (ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref, P_ref, clearance_ref,
             ref_step, acc)
-    n_threads = min(_settings["threads"], max(1, ys.shape[0] // MIN_POINTS_PER_THREAD))
-    if n_threads <= 1:
-        estimator_kernels.propagate_points(*args)
-        return
-    if _settings["scheme"] == "prange":
-        _propagate_prange(*args)
-        return
     with_ref = ref_step > 0.0
+    n_threads = min(_settings["threads"], max(1, ys.shape[0] // MIN_POINTS_PER_THREAD))
+    if n_threads <= 1 and max_shift is None:
+        estimator_kernels.propagate_points(*args)
+        return with_ref
     d_acc = np.zeros((segs.shape[0], 4))
     d_end = np.zeros(N_STATE)
-    call = _Call(args, chunk_bounds(ys.shape[0], n_threads), with_ref, d_acc, d_end)
-    pool = _workers(n_threads - 1)
-    for _ in range(n_threads - 1):
-        pool.submit(call)
-    call.drain()
-    call.finished.wait()
-    if call.error is not None:
-        raise call.error
-    if with_ref:
+    if n_threads <= 1 or _settings["scheme"] == "prange":
+        if with_ref:
+            reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
+                                 ref_step, d_acc, d_end)
+        if n_threads <= 1:
+            advance_points(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc, 0,
+                           ys.shape[0])
+        else:
+            _advance_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc)
+    else:
+        call = _Call(args, chunk_bounds(ys.shape[0], n_threads), with_ref, d_acc, d_end)
+        pool = _workers(n_threads - 1)
+        for _ in range(n_threads - 1):
+            pool.submit(call)
+        call.drain()
+        call.finished.wait()
+        if call.error is not None:
+            raise call.error
+    applied = with_ref and shift_within(d_end, max_shift)
+    if applied:
         apply_correction(ys, acc, d_acc, d_end)
+    return applied

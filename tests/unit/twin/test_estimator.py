@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from twin.drives import Drive
+from twin import estimator as estimator_module
 from twin.estimator import I_THETA, VirtualSensor
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
@@ -94,6 +95,7 @@ def test_converges_to_the_plants_clearance_and_centre_distance(converged):
     assert e.bearing_clearance_std_m < 0.5e-6
     assert e.health == "ok"
     assert 0.3 < e.nis < 1.6  # the NIS ratio of a consistent filter is about 1
+    assert est.counters.reference_skips == 0  # a predictable vibration: always corrected
     # the dynamic centre distance against the plant's truth over the last half second
     errs, stds = [], []
     for _, ests in outs:
@@ -202,6 +204,32 @@ def test_divergence_is_detected_and_recovered(converged):
     assert np.sqrt(np.mean(np.square(errs))) < 1e-6
 
 
+def test_a_mean_thrown_out_of_the_gearbox_is_refused(converged, monkeypatch):
+    """A propagation that throws the points metres off (what the reference's correction once
+    made of tooth rattle at 6000 rpm) gives no state of the gearbox: the prior is refused as a
+    numerical failure, the filter restarts from its last posterior and says so, and nothing
+    absurd is published."""
+    est0, _, (segs, t_ns, acc), truth = converged
+    est = copy.deepcopy(est0)
+    bound = est.tuning.state_bound()
+    real = estimator_module.propagate_points
+
+    def astray(ys, *args):
+        applied = real(ys, *args)
+        if ys.shape[0] > 1:  # the filter's points, not a lone state
+            ys[:, 0] += 2.0 * bound[0]
+        return applied
+
+    monkeypatch.setattr(estimator_module, "propagate_points", astray)
+    failures = est.counters.numerical_failures
+    out = est.process(segs[:K], t_ns[:K], acc[:K])
+    assert est.counters.numerical_failures == failures + 1
+    assert out.estimate.health == "recovering"
+    assert np.all(np.abs(est.state) <= bound)
+    e = out.estimate
+    assert abs(e.center_distance_m - truth[e.t_ns].center_distance_m) < 1e-4
+
+
 def test_reset_returns_to_the_prior(converged, model):
     est = copy.deepcopy(converged[0])
     est.reset()
@@ -235,6 +263,22 @@ def score(ests, truth, c_true, t_from_s):
             "l_rms": float(np.sqrt(np.mean(pairs[:, 0] ** 2))),
             "l_cov": float(np.mean(np.abs(pairs[:, 0]) <= 2 * pairs[:, 1])),
             "health": {x.health for x in late}}
+
+
+@pytest.mark.timeout(120)  # the crawl it guards against took minutes
+def test_tooth_rattle_neither_crawls_nor_throws_the_mean_away(model):
+    """At 6000 rpm the teeth separate most of the time and the vibration is chaotic: the
+    reference's fine-minus-coarse shift is no discretisation error there and is skipped
+    (added to every point, cycle after cycle, it threw the mean metres off within 0.1 s and
+    the stepper crawled through it). The filter stays in the gearbox and says it is not
+    tracking."""
+    est, ests, truth = run_plant(model, 17e-6, 6000.0, 0.2)
+    assert est.counters.reference_skips > 0
+    assert np.all(np.abs(est.state) <= est.tuning.state_bound())
+    l_err = [abs(x.center_distance_m - truth[x.t_ns].center_distance_m) for x in ests
+             if x.t_ns in truth]
+    assert max(l_err) < 1e-3  # far from tracking, but no metres
+    assert {x.health for x in ests[-5:]} <= {"degraded", "recovering"}
 
 
 def test_bearing_stiffer_than_the_catalogue_is_identified(model):

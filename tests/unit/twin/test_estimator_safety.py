@@ -6,7 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.estimator_safety import contract_points, reinflated, symmetric_positive, usable_samples
+from twin.estimator_safety import (
+    contract_points,
+    physical,
+    reinflated,
+    symmetric_positive,
+    usable_samples,
+)
 from twin.estimator_update import tempering
 
 
@@ -63,3 +69,12 @@ def test_unusable_samples_are_marked_per_sample_and_channel():
     ok = usable_samples(block, 2e4)
     assert not ok[1, 0] and not ok[2, 1] and not ok[:, 3].any()
     assert ok[:, 2].all() and ok[0, 0] and ok[3, 1]
+
+
+def test_a_state_is_physical_only_finite_and_within_its_bound():
+    scale = np.array([1e-6, 1e-3])
+    bound = np.array([5e-3, 50.0])
+    assert physical(np.array([4999.0, 49_000.0, 123.0]), scale, bound)  # logs are not bounded
+    assert not physical(np.array([5001.0, 0.0, 0.0]), scale, bound)
+    assert not physical(np.array([0.0, -50_001.0, 0.0]), scale, bound)
+    assert not physical(np.array([0.0, 0.0, np.nan]), scale, bound)

@@ -92,6 +92,32 @@ def test_reference_correction_is_applied():
     assert np.max(np.abs(d)) > 0.0
 
 
+@pytest.mark.parametrize("scheme", ["threads", "prange"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_reference_shift_beyond_its_bound_is_skipped(scheme, threads):
+    """The correction is applied while the reference's end shift is within ``max_shift`` and
+    skipped (the points then equal the uncorrected ones) beyond it, in every scheme."""
+    parallel_kernels.configure(threads=threads, scheme=scheme)
+    model, ys, ps, cl, segs, y_ref = _cycle(15)
+    args = (ps, cl, segs, model.comp_p, model.comp_g, 100e-6)
+    outs = {}
+    for name, bound, ref_step in (("none", None, 0.0), ("wide", np.full(10, 1.0), 25e-6),
+                                  ("zero", np.zeros(10), 25e-6), ("free", None, 25e-6)):
+        y, acc, yr = ys.copy(), np.empty((15, segs.shape[0], 4)), y_ref.copy()
+        applied = parallel_kernels.propagate_points(y, *args, yr, model.P, 20e-6, ref_step,
+                                                    acc, bound)
+        outs[name] = (applied, y, acc)
+    assert outs["wide"][0] and outs["free"][0]
+    assert not outs["zero"][0] and not outs["none"][0]
+    _assert_close(outs["zero"][1:], outs["none"][1:])
+    _assert_close(outs["wide"][1:], outs["free"][1:])
+    assert np.max(np.abs(outs["wide"][2] - outs["none"][2])) > 0.0
+    # the bound is per coordinate: one just below the actual shift refuses it
+    shift = np.abs(outs["free"][1][0] - outs["none"][1][0])
+    assert not parallel_kernels.shift_within(shift, 0.999 * shift)
+    assert parallel_kernels.shift_within(shift, shift)
+
+
 def test_chunks_cover_every_point_once():
     for n_pts in (2, 3, 15, 29, 100):
         for th in (2, 3):
