@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from twin.drives import Drive
 from twin import estimator as estimator_module
+from twin.drives import Drive
 from twin.estimator import I_THETA, VirtualSensor
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
