@@ -98,9 +98,12 @@ class EstimatorTuning:
     with the plant equal to the model, the twin's coarser steps (100 / 12.5 us against the
     plant's 5 us) move the clearance estimate by up to about 0.3 um at 3500 rpm, a bias the
     noise-only posterior does not know of (bench/bench_estimator.py)."""
-    center_distance_model_std_m: float = 0.04e-6
-    """The same for the centre distance: with the plant equal to the model its error is a
-    slowly varying 0.02-0.06 um (1000 and 3500 rpm), against a noise-only std of 0.03 um."""
+    center_distance_model_std_m: float = 0.08e-6
+    """The same for the centre distance. With the plant equal to the model its error is a
+    slowly varying bias, against a noise-only std of 0.03 um: 0.01-0.04 um at steady 1000,
+    1500, 2000 and 3500 rpm, but -0.07 to -0.14 um at 2500, 2800 and 3000 rpm and along a
+    1000-3500 rpm run-up (there 2-sigma coverage fell to 20-50 % with 0.04 um, health ok). It is
+    the fine step's: a 5 us reference removes it at 2800 rpm."""
     hertz_constant: str = "estimate"
     hertz_constant_ln_std: float = 0.4
     """Prior std of ln(K_b / K_b nominal): about -33 / +50 %."""

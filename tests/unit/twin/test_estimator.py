@@ -265,6 +265,17 @@ def score(ests, truth, c_true, t_from_s):
             "health": {x.health for x in late}}
 
 
+def test_centre_distance_band_covers_the_twins_own_step_error(model):
+    """At a steady 2800 rpm the twin's fine step puts its centre distance about 0.1 um off a
+    plant equal to its model (the plant steps at 5 us): the published band must cover that,
+    as the 2-sigma coverage against the plant's truth shows."""
+    est, ests, truth = run_plant(model, 17e-6, 2800.0, 0.9)
+    s = score(ests, truth, 17e-6, 0.4)
+    assert s["l_rms"] < 0.2e-6
+    assert s["l_cov"] >= 0.9
+    assert s["c_cov"] >= 0.9
+
+
 @pytest.mark.timeout(120)  # the crawl it guards against took minutes
 def test_tooth_rattle_neither_crawls_nor_throws_the_mean_away(model):
     """At 6000 rpm the teeth separate most of the time and the vibration is chaotic: the
