@@ -80,12 +80,6 @@ class EstimatorTuning:
     reference_max_step_s: float = 12.5e-6
     """Finer step of a reference trajectory from the prior mean (defect correction of the
     states and of every sample's accelerations); 0 disables it."""
-    reference_max_shift_m: float = 10e-6
-    reference_max_shift_m_per_s: float = 0.1
-    """The correction is skipped for a cycle whose fine-minus-coarse shift at the end exceeds
-    these in any position or velocity (``parallel_kernels.propagate_points``): from 300 to
-    3500 rpm it stays below 1.6 um and 0.016 m/s, in tooth rattle at 6000 rpm it is 100-260 um
-    and 0.3-0.7 m/s, no discretisation error."""
     position_scale_m: float = 1e-6
     velocity_scale_m_per_s: float = 1e-3
     clearance_prior_m: float = 10e-6
@@ -222,8 +216,8 @@ class EstimatorTuning:
                      "process_accel_std_m_per_s2", "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
                      "max_position_std_m", "max_velocity_std_m_per_s",
-                     "reference_max_shift_m", "reference_max_shift_m_per_s", "nis_gate_ratio",
-                     "nis_degraded_ratio", "nis_recover_ratio", "residual_correlation_degraded",
+                     "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
+                     "residual_correlation_degraded",
                      "recovery_gate_factor",
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
             _check(name, getattr(self, name), 0.0)
@@ -234,9 +228,16 @@ class EstimatorTuning:
         return 100.0 * np.repeat([self.max_position_std_m, self.max_velocity_std_m_per_s], 5)
 
     def reference_shift_bound(self) -> np.ndarray:
-        """The reference's largest shift per model coordinate (five positions, then five
-        velocities), SI."""
-        return np.repeat([self.reference_max_shift_m, self.reference_max_shift_m_per_s], 5)
+        """The reference's largest fine-minus-coarse shift over a cycle per model coordinate
+        (five positions, then five velocities), SI: the points' largest spread,
+        ``max_position_std_m`` and ``max_velocity_std_m_per_s``. A larger shift is no
+        discretisation error, and its correction is skipped
+        (``parallel_kernels.propagate_points``). From 300 to 3500 rpm the shift stays below
+        1.6 um and 0.016 m/s, with single cycles of 14 um and 0.18 m/s along a run-up (a
+        contact the coarse step misses: the correction is right there); in tooth rattle at
+        6000 rpm it is 100-260 um and 0.3-0.7 m/s a cycle, and corrected it threw the mean
+        metres off."""
+        return np.repeat([self.max_position_std_m, self.max_velocity_std_m_per_s], 5)
 
     @staticmethod
     def prior_std_field(name: str) -> str:
