@@ -118,14 +118,14 @@ def cases() -> list[Case]:
 # ----------------------------------------------------------------------------- one case
 
 
-def _twin(argv: list[str]) -> str:
+def _twin(argv: list[str], ok_codes: tuple[int, ...] = (0,)) -> str:
     """Run ``twin ARGV`` in this process; its stdout, or RuntimeError with its stderr."""
     from twin.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         rc = main(argv)
-    if rc:
+    if rc not in ok_codes:
         raise RuntimeError(f"twin {argv[0]} exited {rc}: {err.getvalue().strip()}")
     return out.getvalue()
 
@@ -268,7 +268,9 @@ def run_case(case: Case, fit: tuple[str, ...] = CALIBRATION_FIT) -> dict:
             pfile = os.path.join(tmp, "calibrated.json")
             fit = json.loads(_twin(["calibrate", com, "--known-clearance-um",
                                     f"{cm['clearance_um']:g}", "--out", pfile, "--no-figure",
-                                    "--json", "--fit", *fit]))
+                                    "--json", "--fit", *fit], ok_codes=(0, 1)))
+            # exit status 1: the fitted twin did not find the known clearance (replayed anyway,
+            # to show what monitoring with that fit would give)
             out["calibration"] = fit
             est, wall = replay(mon, pfile)
             out["calibrated"] = score(est, truth, t_start) | {"replay_wall_s": wall}
@@ -311,6 +313,9 @@ def table_rows(results: list[dict]) -> list[tuple[str, ...]]:
         wall = f"{r['wall_s']:.0f}"
         rows.append((r["case"], *_cells(r, "uncalibrated"), wall))
         cal = _cells(r, "calibrated")
+        check = r.get("calibration", {}).get("check")
+        if check is not None and not check["passed"]:
+            cal = ("calibrated, check failed", *cal[1:])
         if "error" in r:
             cal = ("calibrated", r["error"][:90], *[""] * 7)
         rows.append(("", *cal, ""))
@@ -331,7 +336,7 @@ def print_table(rows: list[tuple[str, ...]], title: str) -> None:
     for h in HEADER:
         table.add_column(h, overflow="fold")
     for row in rows:
-        table.add_row(*row, end_section=row[1] == "calibrated" or row[1] == "pending")
+        table.add_row(*row, end_section=row[1].startswith("calibrated") or row[1] == "pending")
     Console(width=200).print(table)
 
 

@@ -67,6 +67,30 @@ def test_the_hertz_constant_is_recovered_within_its_two_sigma(fitted):
         assert 0.8 * NOISE < rms < 2.0 * NOISE, (ch, rms)
     assert summary["iterations"] >= 1 and summary["wall_s"] > 0
     assert math.isfinite(summary["log_likelihood"])
+    # the fitted twin, replayed over the drive, finds the known clearance
+    check = summary["check"]
+    assert check["passed"] and abs(check["error_m"]) < 1e-6 and check["health"] == "ok"
+
+
+def test_a_fit_that_cannot_explain_the_drive_fails_its_check(tmp_path, capsys):
+    """Gravity along +x (the twin assumes -y) with only the mesh damping to fit: the fit ends
+    somewhere, but the twin with it does not find the known clearance on the same drive, and
+    calibrate says so with exit status 1, its files written and marked."""
+    drive = tmp_path / "gravity.mcap"
+    assert main(["record", "--profile", "constant", "--speed-rpm", "3500", "--duration-s", "1.5",
+                 "--bearing-clearance-um", "10", "--seed", "12", "--accel-noise-rms", f"{NOISE}",
+                 "--set", "loads.gravity_direction_deg=0", "--out", str(drive),
+                 "--no-progress"]) == 0
+    out = tmp_path / "params.json"
+    rc = main(["calibrate", str(drive), "--known-clearance-um", "10", "--out", str(out),
+               "--fit", "gears.mesh_damping_ratio", "--no-figure"])
+    text = capsys.readouterr().out
+    assert rc == 1
+    assert "check FAILED" in text and "do not monitor with this fit" in text
+    cal = json.loads((tmp_path / "params.calibration.json").read_text())
+    assert cal["check"]["passed"] is False
+    assert abs(cal["check"]["error_m"]) > 2.0 * cal["check"]["clearance_std_m"] or \
+        cal["check"]["health"] != "ok"
 
 
 def test_the_parameter_file_loads_and_carries_the_fit(fitted):

@@ -5,7 +5,8 @@ commissioning workflow; method in twin/calibrate.py). The output is a parameter 
 PARAMS.calibration.json (values with std, fit quality, residual spectrum bands, and the
 fitted ``sensor_corrections`` that those commands undo on the accelerometer samples, see
 twin/sensor_correction.py) and PARAMS.residual.png (the residual spectrum against the
-measured one)."""
+measured one). Then the fitted twin replays the drive and must find the known clearance
+(``--check``, exit status 1 when it does not)."""
 
 from __future__ import annotations
 
@@ -74,6 +75,11 @@ def add_parser(sub) -> None:
                         "default 2)")
     p.add_argument("--figure", action=argparse.BooleanOptionalAction, default=True,
                    help="write the residual spectrum as PNG next to --out (default on)")
+    p.add_argument("--check", action=argparse.BooleanOptionalAction, default=True,
+                   help="replay the drive through the UKF twin with the fitted parameters "
+                        "and check that it finds the known clearance (default on); exit "
+                        "status 1 when it does not (the files are still written, their "
+                        "record says why)")
     p.add_argument("--json", action="store_true", help="print the fit summary as JSON")
 
 
@@ -103,6 +109,31 @@ def record_path(out: str) -> str:
     from twin.sensor_correction import calibration_path
 
     return calibration_path(out)
+
+
+CHECK_TOLERANCE_M = 0.5e-6
+"""Beyond 2 sigma, how far the fitted twin's clearance may end from the known one."""
+
+
+def check_fit(drive_path: str, params_path: str, clearance_m: float,
+              with_corrections: bool) -> dict:
+    """Replay the commissioning drive through the UKF twin with the fitted parameters (and
+    their sensor corrections): a fit that explains the drive lets the twin find the known
+    clearance; a fit gone to another minimum (a delay taken for a stiffness, a wrong STE
+    amplitude) does not, and says so here rather than in the monitoring weeks later."""
+    from twin.api import replay
+
+    out = replay(drive_path, load_parameters(params_path),
+                 sensor_corrections=record_path(params_path) if with_corrections else None)
+    est = out.estimates
+    c, c_std = est["bearing_clearance_m"][-1], est["bearing_clearance_std_m"][-1]
+    health = est["health"][-1]
+    err = c - clearance_m
+    passed = abs(err) <= 2.0 * c_std + CHECK_TOLERANCE_M and health == "ok"
+    return {"clearance_m": float(c), "clearance_std_m": float(c_std),
+            "error_m": float(err), "health": health, "passed": bool(passed),
+            "criterion": f"|error| <= 2 std + {CHECK_TOLERANCE_M * 1e6:g} um and health ok "
+                         "at the end of the drive, UKF twin with the fitted parameters"}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,14 +182,24 @@ def run(args: argparse.Namespace) -> int:
     with open(record_path(args.out), "w", encoding="utf-8") as fh:
         json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
         fh.write("\n")
+    check = None
+    if args.check:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            check = check_fit(args.file, args.out, clearance_m, bool(result.sensor))
+        record["check"] = check
+        with open(record_path(args.out), "w", encoding="utf-8") as fh:
+            json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
+            fh.write("\n")
+    status = 1 if check is not None and not check["passed"] else 0
     fig = None
     if args.figure:
         from twin.calibration_figure import residual_spectrum_figure
 
         fig = residual_spectrum_figure(result, figure_path(args.out))
     if args.json:
-        print_json(result.summary())
-        return 0
+        print_json({**result.summary(), **({"check": check} if check else {})})
+        return status
     print(f"twin calibrate: {args.file}: {drive.duration_s:.2f} s at a known clearance of "
           f"{args.known_clearance_um:g} um; {result.iterations} iterations, "
           f"{result.evaluations} model runs, {result.wall_s:.1f} s ({result.status})")
@@ -178,4 +219,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
               f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
               "drive; fit the sensor.* knobs again with the others")
-    return 0
+    if check is not None:
+        verdict = "passed" if check["passed"] else "FAILED"
+        print(f"  check {verdict}: the fitted twin finds {check['clearance_m'] * 1e6:.2f} +/- "
+              f"{check['clearance_std_m'] * 1e6:.2f} um (known {args.known_clearance_um:g}), "
+              f"health {check['health']}" + ("" if check["passed"] else
+                                             "; do not monitor with this fit"))
+    return status
