@@ -136,6 +136,42 @@ def check_fit(drive_path: str, params_path: str, clearance_m: float,
                          "at the end of the drive, UKF twin with the fitted parameters"}
 
 
+def _write_record(out: str, record: dict) -> None:
+    with open(record_path(out), "w", encoding="utf-8") as fh:
+        json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
+        fh.write("\n")
+
+
+def _print_summary(args: argparse.Namespace, drive, result, fig: str | None, prior,
+                   check: dict | None) -> None:
+    """The text report of a fit: values, residuals, files written, warnings, the check."""
+    print(f"twin calibrate: {args.file}: {drive.duration_s:.2f} s at a known clearance of "
+          f"{args.known_clearance_um:g} um; {result.iterations} iterations, "
+          f"{result.evaluations} model runs, {result.wall_s:.1f} s ({result.status})")
+    for name, f in result.fitted.items():
+        rel = f" ({f['std'] / abs(f['value']) * 100:.2g} %)" if f["value"] else ""
+        print(f"  {name} = {f['value']:.6g} +/- {f['std']:.3g} {f['unit']}{rel}")
+    rms = ", ".join(f"{c} {v:.3g}" for c, v in result.residual_rms_m_per_s2.items())
+    nom = ", ".join(f"{c} {v:.3g}" for c, v in result.nominal_residual_rms_m_per_s2.items())
+    print(f"  residual RMS (m/s^2): {rms}; before the fit: {nom}")
+    if result.sensor:
+        print(f"  sensor corrections: recorded as sensor_corrections in {record_path(args.out)}"
+              f"; twin run/replay/demo --parameters {args.out} undo them on the samples")
+    print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
+    if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
+        print("  warning: some parameters are not identifiable from this drive (std not finite)")
+    if prior is not None and not result.sensor:
+        print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
+              f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
+              "drive; fit the sensor.* knobs again with the others")
+    if check is not None:
+        verdict = "passed" if check["passed"] else "FAILED"
+        print(f"  check {verdict}: the fitted twin finds {check['clearance_m'] * 1e6:.2f} +/- "
+              f"{check['clearance_std_m'] * 1e6:.2f} um (known {args.known_clearance_um:g}), "
+              f"health {check['health']}" + ("" if check["passed"] else
+                                             "; do not monitor with this fit"))
+
+
 def run(args: argparse.Namespace) -> int:
     from twin.calibrate import (
         FitSettings,
@@ -179,18 +215,14 @@ def run(args: argparse.Namespace) -> int:
     record["parameter_file"] = os.path.basename(args.out)
     with open(args.out, "w", encoding="utf-8") as fh:
         fh.write(result.params.to_json() + "\n")
-    with open(record_path(args.out), "w", encoding="utf-8") as fh:
-        json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
+    _write_record(args.out, record)
     check = None
     if args.check:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             check = check_fit(args.file, args.out, clearance_m, bool(result.sensor))
         record["check"] = check
-        with open(record_path(args.out), "w", encoding="utf-8") as fh:
-            json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
-            fh.write("\n")
+        _write_record(args.out, record)
     status = 1 if check is not None and not check["passed"] else 0
     fig = None
     if args.figure:
@@ -200,29 +232,5 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json({**result.summary(), **({"check": check} if check else {})})
         return status
-    print(f"twin calibrate: {args.file}: {drive.duration_s:.2f} s at a known clearance of "
-          f"{args.known_clearance_um:g} um; {result.iterations} iterations, "
-          f"{result.evaluations} model runs, {result.wall_s:.1f} s ({result.status})")
-    for name, f in result.fitted.items():
-        rel = f" ({f['std'] / abs(f['value']) * 100:.2g} %)" if f["value"] else ""
-        print(f"  {name} = {f['value']:.6g} +/- {f['std']:.3g} {f['unit']}{rel}")
-    rms = ", ".join(f"{c} {v:.3g}" for c, v in result.residual_rms_m_per_s2.items())
-    nom = ", ".join(f"{c} {v:.3g}" for c, v in result.nominal_residual_rms_m_per_s2.items())
-    print(f"  residual RMS (m/s^2): {rms}; before the fit: {nom}")
-    if result.sensor:
-        print(f"  sensor corrections: recorded as sensor_corrections in {record_path(args.out)}"
-              f"; twin run/replay/demo --parameters {args.out} undo them on the samples")
-    print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
-    if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
-        print("  warning: some parameters are not identifiable from this drive (std not finite)")
-    if prior is not None and not result.sensor:
-        print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
-              f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
-              "drive; fit the sensor.* knobs again with the others")
-    if check is not None:
-        verdict = "passed" if check["passed"] else "FAILED"
-        print(f"  check {verdict}: the fitted twin finds {check['clearance_m'] * 1e6:.2f} +/- "
-              f"{check['clearance_std_m'] * 1e6:.2f} um (known {args.known_clearance_um:g}), "
-              f"health {check['health']}" + ("" if check["passed"] else
-                                             "; do not monitor with this fit"))
+    _print_summary(args, drive, result, fig, prior, check)
     return status
