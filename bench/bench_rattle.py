@@ -11,6 +11,7 @@ Also printed: RK4 steps per sample at the sigma points' step (the stepper's cost
 fixed yardstick (bench/yardstick.py) before and after.
 
 Usage: python bench/bench_rattle.py [--rpms 1000,3500,6000] [--seconds 0.1] [--light-load]
+[--set GROUP.FIELD=VALUE ...]
 """
 
 from __future__ import annotations
@@ -36,10 +37,11 @@ DT_S = 1e-4
 STEPS_S = (5e-6, 12.5e-6, 50e-6)
 
 
-def spread(rpm: float, seconds: float, light: bool) -> dict:
-    """End positions (um) from one settled state at each step, and the steps per sample."""
+def spread(rpm: float, seconds: float, light: bool, changes: dict | None = None) -> dict:
+    """End positions (um) from one settled state at each step, and the steps per sample;
+    ``changes``: parameters that differ from song2025 (dotted names, SI)."""
     c = 17e-6
-    p = song2025().replace(**{"bearing.clearance_m": c})
+    p = song2025().replace(**{"bearing.clearance_m": c, **(changes or {})})
     m = build_model(p)
     d = Drive.from_params(p, speed_rpm=rpm)
     if light:
@@ -73,10 +75,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=0.1)
     ap.add_argument("--light-load", action="store_true",
                     help="20 N m mean torques (the teeth separate at any speed)")
+    ap.add_argument("--set", action="append", default=[], metavar="GROUP.FIELD=VALUE",
+                    help="a parameter that differs from song2025 (repeatable), e.g. "
+                         "gears.ste_amplitude_m=25e-6")
     args = ap.parse_args(argv)
+    try:
+        changes = {k: float(v) for k, v in (a.split("=", 1) for a in args.set)}
+    except ValueError:
+        ap.error("--set takes GROUP.FIELD=NUMBER")
     print(yardstick_line() + "  [before]", flush=True)
     for rpm in (float(r) for r in args.rpms.split(",")):
-        r = spread(rpm, args.seconds, args.light_load)
+        r = spread(rpm, args.seconds, args.light_load, changes)
         x = ", ".join(f"{h * 1e6:g} us: {e[0]:8.2f}" for h, e in zip(STEPS_S, r["ends_um"],
                                                                       strict=True))
         print(f"{rpm:6.0f} rpm{' light load' if args.light_load else ''}: after "
