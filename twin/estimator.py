@@ -320,12 +320,12 @@ class VirtualSensor:
                                  tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape)
-        finite = physical(ukf.x, self.scale, self._state_bound) and np.all(np.isfinite(ukf.P))
+        sane = physical(ukf.x, self.scale, self._state_bound) and np.all(np.isfinite(ukf.P))
         # while starting or recovering the state is known to be far off: a gate would keep it
         # there
         lost = self._recovering_left > 0 or self._starting
         gate = tu.nis_gate_ratio * (tu.recovery_gate_factor if lost else 1.0)
-        if not finite or ratio > gate:
+        if not sane or ratio > gate:
             # an outlier (or a filter gone astray): undo the update, keep the prior
             ukf.x, ukf.P = ukf.x_prior.copy(), ukf.P_prior.copy()
             cnt.rejected_updates += 1
