@@ -104,7 +104,7 @@ class VirtualSensor:
         self.sample_period_s = float(sample_period_s)
         self.scale = np.concatenate((np.full(5, tu.position_scale_m),
                                      np.full(5, tu.velocity_scale_m_per_s)))
-        self._shift_bound, self._state_bound = tu.reference_shift_bound(), tu.state_bound()
+        self._spread_bound, self._state_bound = tu.coordinate_bound(), tu.state_bound()
         roles = tu.parameter_roles()
         self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
         """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
@@ -200,7 +200,7 @@ class VirtualSensor:
         self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
         if not propagate_points(ys, ps, cl, segs, m.comp_p, m.comp_g, tu.sigma_max_step_s,
                                 self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc,
-                                self._shift_bound) and tu.reference_max_step_s > 0.0:
+                                self._spread_bound) and tu.reference_max_step_s > 0.0:
             self.counters.reference_skips += 1
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
         out = sigmas.copy()
@@ -247,12 +247,10 @@ class VirtualSensor:
 
     def _contract(self, points: np.ndarray) -> None:
         """Bound the propagated points' spread (``estimator_safety.contract_points``)."""
-        tu, ukf = self.tuning, self.ukf
+        ukf = self.ukf
         if points.shape[0] != ukf.Wm.size:
             return  # not the filter's own points (a lone state propagated)
-        cap = np.repeat([tu.max_position_std_m / tu.position_scale_m,
-                         tu.max_velocity_std_m_per_s / tu.velocity_scale_m_per_s], 5)
-        if contract_points(points, ukf.Wm, ukf.Wc, cap):
+        if contract_points(points, ukf.Wm, ukf.Wc, self._spread_bound / self.scale):
             self.counters.contractions += 1
 
     def _recover(self) -> None:
@@ -278,8 +276,7 @@ class VirtualSensor:
                 base.mirrored = self.tuning.alternate_simplex and self._cycles % 2 == 1
             ukf.predict(dt=dt, segs=segs)
             ukf.P = symmetric_positive(ukf.P)
-            if not physical(ukf.x, self.scale, self._state_bound) or not np.all(
-                    np.isfinite(ukf.P)):
+            if not physical(ukf.x, ukf.P, self.scale, self._state_bound):
                 raise FloatingPointError("non-finite or non-physical prior")
             return True
         except (np.linalg.LinAlgError, FloatingPointError, ValueError):
@@ -320,7 +317,7 @@ class VirtualSensor:
                                  tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape)
-        sane = physical(ukf.x, self.scale, self._state_bound) and np.all(np.isfinite(ukf.P))
+        sane = physical(ukf.x, ukf.P, self.scale, self._state_bound)
         # while starting or recovering the state is known to be far off: a gate would keep it
         # there
         lost = self._recovering_left > 0 or self._starting

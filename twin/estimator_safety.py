@@ -16,12 +16,12 @@ def usable_samples(block: np.ndarray, limit: float) -> np.ndarray:
     return ok
 
 
-def physical(x: np.ndarray, scale: np.ndarray, bound: np.ndarray) -> bool:
-    """Whether the model coordinates of the filter state ``x`` (scaled by ``scale``) are
-    finite and within ``bound`` (SI): a mean beyond it is no state of the gearbox, and the
-    stepper would crawl through it."""
+def physical(x: np.ndarray, p: np.ndarray, scale: np.ndarray, bound: np.ndarray) -> bool:
+    """Whether the filter state ``x`` and covariance ``p`` are finite and the model
+    coordinates of ``x`` (scaled by ``scale``) within ``bound`` (SI): a mean beyond it is no
+    state of the gearbox, and the stepper would crawl through it."""
     y = x[:scale.size] * scale
-    return bool(np.all(np.isfinite(x)) and np.all(np.abs(y) <= bound))
+    return bool(np.all(np.isfinite(x)) and np.all(np.isfinite(p)) and np.all(np.abs(y) <= bound))
 
 
 def symmetric_positive(p: np.ndarray) -> np.ndarray:

@@ -33,6 +33,11 @@ factor), the mesh damping c_m (Appendix B), the accelerometers' common gain and 
 each gear's x-y sensor pair (``twin.estimator_sensor``)."""
 
 
+STATE_BOUND_FACTOR = 100.0
+"""A filter mean beyond this many ``max_position_std_m`` / ``max_velocity_std_m_per_s`` is
+refused."""
+
+
 @dataclass(frozen=True)
 class EstimatorTuning:
     """Settings of the UKF virtual sensor; the defaults are the benchmarks'."""
@@ -152,7 +157,14 @@ class EstimatorTuning:
     max_position_std_m: float = 50e-6
     max_velocity_std_m_per_s: float = 0.5
     """Bounds of the coordinates' stds (a gear centre's vibration at the mesh frequency
-    stays within tens of micrometres): see ``VirtualSensor._contract``."""
+    stays within tens of micrometres): see ``VirtualSensor._contract``. They bound two more
+    things (``coordinate_bound``): the reference's fine-minus-coarse shift over a cycle,
+    beyond which its correction is skipped (``parallel_kernels.propagate_points``; from 300
+    to 3500 rpm it stays below 1.6 um and 0.016 m/s, with single cycles of 14 um and
+    0.18 m/s along a run-up where the coarse step misses a contact and the correction is
+    right; in tooth rattle at 6000 rpm it is 100-260 um and 0.3-0.7 m/s a cycle, and
+    corrected it threw the mean metres off), and, 100 times over (5 mm, 50 m/s), the filter's
+    mean: beyond that no state of a gearbox, a prior or posterior there is refused."""
     nis_window_updates: int = 40
     """Updates in the windowed NIS ratio (NIS over its degrees of freedom: 1 when the filter is
     consistent): 0.4 s of data at 100 samples a cycle. ``max_rejections`` and
@@ -222,22 +234,14 @@ class EstimatorTuning:
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
             _check(name, getattr(self, name), 0.0)
 
-    def state_bound(self) -> np.ndarray:
-        """A filter mean beyond 100 times ``max_position_std_m`` / ``max_velocity_std_m_per_s``
-        (5 mm, 50 m/s) is no state of a gearbox: such a prior or posterior is refused."""
-        return 100.0 * np.repeat([self.max_position_std_m, self.max_velocity_std_m_per_s], 5)
+    def coordinate_bound(self, factor: float = 1.0) -> np.ndarray:
+        """``factor`` times ``max_position_std_m`` for the five positions and
+        ``max_velocity_std_m_per_s`` for the five velocities, SI."""
+        return factor * np.repeat([self.max_position_std_m, self.max_velocity_std_m_per_s], 5)
 
-    def reference_shift_bound(self) -> np.ndarray:
-        """The reference's largest fine-minus-coarse shift over a cycle per model coordinate
-        (five positions, then five velocities), SI: the points' largest spread,
-        ``max_position_std_m`` and ``max_velocity_std_m_per_s``. A larger shift is no
-        discretisation error, and its correction is skipped
-        (``parallel_kernels.propagate_points``). From 300 to 3500 rpm the shift stays below
-        1.6 um and 0.016 m/s, with single cycles of 14 um and 0.18 m/s along a run-up (a
-        contact the coarse step misses: the correction is right there); in tooth rattle at
-        6000 rpm it is 100-260 um and 0.3-0.7 m/s a cycle, and corrected it threw the mean
-        metres off."""
-        return np.repeat([self.max_position_std_m, self.max_velocity_std_m_per_s], 5)
+    def state_bound(self) -> np.ndarray:
+        """The largest filter mean of each model coordinate, SI (see ``max_position_std_m``)."""
+        return self.coordinate_bound(STATE_BOUND_FACTOR)
 
     @staticmethod
     def prior_std_field(name: str) -> str:

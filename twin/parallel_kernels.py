@@ -19,8 +19,9 @@ are small (a QR of 400 x 15 a cycle), BLAS's own threads gain nothing there and 
 spin-wait on the cores the points need. Measured at 3500 rpm with both sinks on: CPU time per
 2 s of data 1.25 -> 0.90 s, the whole loop 2.3x -> 2.6x real time.
 
-``configure(threads=1)`` (or ``TWIN_KERNEL_THREADS=1`` in the environment) is the serial kernel
-of ``twin.estimator_kernels`` itself. The default uses two threads when ``os.cpu_count()`` > 1.
+``configure(threads=1)`` (or ``TWIN_KERNEL_THREADS=1`` in the environment) runs the serial
+kernel's compiled parts (``reference_correction``, ``advance_points``, ``apply_correction``) on
+the caller's thread. The default uses two threads when ``os.cpu_count()`` > 1.
 Every point's arithmetic is the serial kernel's, operation for operation: the results equal
 the serial ones (``tests/unit/twin/test_parallel_kernels.py``).
 """
@@ -37,7 +38,6 @@ import numpy as np
 from numba import njit, prange
 from threadpoolctl import ThreadpoolController
 
-from . import estimator_kernels
 from .estimator_kernels import (
     _accelerations,
     advance_points,
@@ -224,9 +224,6 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
             ref_step, acc)
     with_ref = ref_step > 0.0
     n_threads = min(_settings["threads"], max(1, ys.shape[0] // MIN_POINTS_PER_THREAD))
-    if n_threads <= 1 and max_shift is None:
-        estimator_kernels.propagate_points(*args)
-        return with_ref
     d_acc = np.zeros((segs.shape[0], 4))
     d_end = np.zeros(N_STATE)
     if n_threads <= 1 or _settings["scheme"] == "prange":

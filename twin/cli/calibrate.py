@@ -119,8 +119,9 @@ def check_fit(drive_path: str, params_path: str, clearance_m: float,
               with_corrections: bool) -> dict:
     """Replay the commissioning drive through the UKF twin with the fitted parameters (and
     their sensor corrections): a fit that explains the drive lets the twin find the known
-    clearance; a fit gone to another minimum (a delay taken for a stiffness, a wrong STE
-    amplitude) does not, and says so here rather than in the monitoring weeks later."""
+    clearance; a fit gone to another minimum (K_b x0.8 in bench_mismatch: gravity at 51
+    degrees, gains and turns off) does not, and says so here rather than in the monitoring
+    weeks later. A fit right at this clearance that fails at another is not caught."""
     from twin.api import replay
 
     out = replay(drive_path, load_parameters(params_path),
@@ -131,7 +132,7 @@ def check_fit(drive_path: str, params_path: str, clearance_m: float,
     err = c - clearance_m
     passed = abs(err) <= 2.0 * c_std + CHECK_TOLERANCE_M and health == "ok"
     return {"clearance_m": float(c), "clearance_std_m": float(c_std),
-            "error_m": float(err), "health": health, "passed": bool(passed),
+            "error_m": float(err), "health": str(health), "passed": bool(passed),
             "criterion": f"|error| <= 2 std + {CHECK_TOLERANCE_M * 1e6:g} um and health ok "
                          "at the end of the drive, UKF twin with the fitted parameters"}
 

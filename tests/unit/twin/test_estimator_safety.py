@@ -74,7 +74,10 @@ def test_unusable_samples_are_marked_per_sample_and_channel():
 def test_a_state_is_physical_only_finite_and_within_its_bound():
     scale = np.array([1e-6, 1e-3])
     bound = np.array([5e-3, 50.0])
-    assert physical(np.array([4999.0, 49_000.0, 123.0]), scale, bound)  # logs are not bounded
-    assert not physical(np.array([5001.0, 0.0, 0.0]), scale, bound)
-    assert not physical(np.array([0.0, -50_001.0, 0.0]), scale, bound)
-    assert not physical(np.array([0.0, 0.0, np.nan]), scale, bound)
+    p = np.eye(3)
+    assert physical(np.array([4999.0, 49_000.0, 123.0]), p, scale, bound)  # logs: unbounded
+    assert not physical(np.array([5001.0, 0.0, 0.0]), p, scale, bound)
+    assert not physical(np.array([0.0, -50_001.0, 0.0]), p, scale, bound)
+    assert not physical(np.array([0.0, 0.0, np.nan]), p, scale, bound)
+    p[2, 1] = np.inf
+    assert not physical(np.zeros(3), p, scale, bound)
