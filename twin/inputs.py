@@ -16,7 +16,6 @@ those segments:
 
 from __future__ import annotations
 
-import bisect
 from collections import deque
 
 import numpy as np
@@ -54,20 +53,48 @@ def _cubic_lagrange(ts: np.ndarray, vs: np.ndarray, x: np.ndarray) -> np.ndarray
 
 
 class Stream:
-    """Accepted samples of one scalar input (speed or torques), in time order."""
+    """Accepted samples of one scalar input (speed or torques), in time order.
+
+    Kept in numpy buffers that grow by doubling, and interpolated over the few samples around
+    the times asked for: a block's cost does not grow with how far ahead the input has
+    arrived (a replay feeds whole seconds at once; converting every held sample each block
+    was 14 % of the loop at 3500 rpm).
+    """
+
+    WINDOW_MARGIN = 3
+    """Samples kept on each side of the requested span: the cubic's stencil reaches two."""
 
     def __init__(self, width: int) -> None:
-        self.t: list[int] = []
-        self.v: list[tuple[float, ...]] = []
         self.width = width
+        self._t = np.empty(64, dtype=np.int64)
+        self._v = np.empty((64, width))
+        self._lo = self._hi = 0
+
+    def __len__(self) -> int:
+        return self._hi - self._lo
+
+    @property
+    def t(self) -> np.ndarray:
+        """The sample times held (ns), a view."""
+        return self._t[self._lo:self._hi]
 
     def add(self, t_ns: int, values: tuple[float, ...]) -> None:
-        self.t.append(t_ns)
-        self.v.append(values)
+        if self._hi == self._t.size:
+            self._make_room()
+        self._t[self._hi] = t_ns
+        self._v[self._hi] = values
+        self._hi += 1
+
+    def _make_room(self) -> None:
+        n = len(self)
+        cap = max(64, 2 * n) if n > self._t.size // 2 else self._t.size
+        t, v = np.empty(cap, dtype=np.int64), np.empty((cap, self.width))
+        t[:n], v[:n] = self._t[self._lo:self._hi], self._v[self._lo:self._hi]
+        self._t, self._v, self._lo, self._hi = t, v, 0, n
 
     @property
     def last_t(self) -> int | None:
-        return self.t[-1] if self.t else None
+        return int(self._t[self._hi - 1]) if self._hi > self._lo else None
 
     def at(self, t_ns: np.ndarray, base_ns: int, *, cubic: bool = False,
            upto_ns: int | None = None) -> np.ndarray:
@@ -78,33 +105,42 @@ class Stream:
         to samples at or before it, so that what a block sees does not depend on how far
         ahead the input happens to have arrived (live and replay agree).
         """
-        if not self.t:
+        t_all = self.t
+        if t_all.size == 0:
             raise RuntimeError("no samples")
-        n = len(self.t)
+        n = t_all.size
         if upto_ns is not None:
-            n = max(1, bisect.bisect_right(self.t, upto_ns))
-        ts = (np.asarray(self.t[:n], dtype=np.int64) - base_ns).astype(np.float64)
-        x = (np.asarray(t_ns, dtype=np.int64) - base_ns).astype(np.float64)
-        vs = np.asarray(self.v[:n], dtype=np.float64)
+            n = max(1, int(np.searchsorted(t_all, upto_ns, side="right")))
+        t_req = np.asarray(t_ns, dtype=np.int64)
+        # the samples around the span asked for give the same numbers as all of them: the
+        # same bracketing pair (linear) or four-sample stencil (cubic) at every time
+        lo = max(0, int(np.searchsorted(t_all[:n], t_req.min(), side="right"))
+                 - self.WINDOW_MARGIN)
+        hi = min(n, int(np.searchsorted(t_all[:n], t_req.max(), side="left"))
+                 + self.WINDOW_MARGIN)
+        hi = max(hi, min(n, 4))  # the cubic's stencil needs four
+        lo = min(lo, max(0, hi - 4))
+        ts = (t_all[lo:hi] - base_ns).astype(np.float64)
+        x = (t_req - base_ns).astype(np.float64)
+        vs = self._v[self._lo + lo:self._lo + hi]
         if not cubic or n < 4:
             return np.stack([np.interp(x, ts, vs[:, k]) for k in range(self.width)], axis=1)
-        return _cubic_lagrange(ts, vs, x)
+        return _cubic_lagrange(ts, np.ascontiguousarray(vs), x)
 
     def cover(self, t_ns: int) -> int | None:
         """The first sample time at or after ``t_ns`` (None if none has come yet)."""
-        k = bisect.bisect_left(self.t, t_ns)
-        return self.t[k] if k < len(self.t) else None
+        t_all = self.t
+        k = int(np.searchsorted(t_all, t_ns, side="left"))
+        return int(t_all[k]) if k < t_all.size else None
 
     def prune(self, t_ns: int) -> None:
         """Forget samples before the last one at or before ``t_ns`` (still needed)."""
-        k = bisect.bisect_right(self.t, t_ns) - 1
+        k = int(np.searchsorted(self.t, t_ns, side="right")) - 1
         if k > 0:
-            del self.t[:k]
-            del self.v[:k]
+            self._lo += k
 
     def clear(self) -> None:
-        self.t.clear()
-        self.v.clear()
+        self._lo = self._hi = 0
 
 
 class DriveInputs:
@@ -127,7 +163,7 @@ class DriveInputs:
     @property
     def ready(self) -> bool:
         """At least one speed and one torque sample (the least a segment needs)."""
-        return bool(self.speed.t and self.torque.t)
+        return len(self.speed) > 0 and len(self.torque) > 0
 
     def covered(self, t_ns: int) -> bool:
         """Speed and torque samples at or after ``t_ns`` have arrived."""

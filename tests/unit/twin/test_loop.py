@@ -345,3 +345,29 @@ def test_torque_interpolation_is_cubic_held_outside_and_blind_beyond_the_cover()
     for t in ts[:4]:
         st2.add(int(t), (poly(t * 1e-6), -poly(t * 1e-6)))
     np.testing.assert_array_equal(early, st2.at(x[x <= 3_100_000], 0, cubic=True))
+
+
+def test_interpolation_over_a_long_stream_equals_numpy_over_all_its_samples():
+    # a replay feeds seconds of input ahead; the stream interpolates over a window around
+    # the times asked for, which must give what interpolating over every sample gives
+    rng = np.random.default_rng(7)
+    ts = np.cumsum(rng.integers(500_000, 1_500_000, 3000)).astype(np.int64)
+    vals = rng.normal(size=(ts.size, 2))
+    st = Stream(2)
+    for t, v in zip(ts, vals, strict=True):
+        st.add(int(t), tuple(v))
+    st.prune(int(ts[40]))  # forgets samples 0-39
+    for start in (ts[40] - 5_000_000, ts[41] + 1, ts[1500], ts[-3]):
+        x = np.sort(rng.integers(int(start), int(start) + 12_000_000, 50))
+        got = st.at(x, int(ts[0]))
+        for k in range(2):
+            expect = np.interp((x - ts[0]).astype(float), (ts[40:] - ts[0]).astype(float),
+                               vals[40:, k])
+            np.testing.assert_array_equal(got[:, k], expect)
+    poly = np.poly1d([1.5, -2.0, 0.3, 4.0])  # the cubic reproduces a cubic anywhere
+    cub = Stream(1)
+    for t in ts:
+        cub.add(int(t), (poly((t - ts[0]) * 1e-9),))
+    x = np.sort(rng.integers(int(ts[2000]), int(ts[2010]), 40))
+    np.testing.assert_allclose(cub.at(x, int(ts[0]), cubic=True)[:, 0],
+                               poly((x - ts[0]) * 1e-9), rtol=1e-9)
