@@ -56,6 +56,12 @@ STALL_TIMEOUT_S = 0.25
 CLOSE_TIMEOUT_S = 60.0
 SPLIT_CHUNK_BYTES = 128 * 1024
 """MCAP chunk size of a log split by size (a piece overshoots its size by about a chunk)."""
+LIVE_FRAME_INTERVAL_S = 0.25
+"""Rerun frame period with a viewer connected over gRPC: what it sees lags by about this."""
+FILE_FRAME_INTERVAL_S = 1.0
+"""Rerun frame period into a file alone. A frame costs about 5 ms of the writer thread per
+sample type, holding the GIL, almost regardless of its length (25 or 400 states: 4.7 or
+5.4 ms): at 0.25 s the Rerun writer took a fifth of the loop's wall time at 3500 rpm."""
 EPOCH_ENTITY = "/epoch"
 """Rerun entity of the text entries that mark each epoch's start."""
 
@@ -370,7 +376,8 @@ class McapSink(_FileSink):
 class RerunSink(_FileSink):
     """Columnar Rerun logging (``.rrd`` file and/or a loopback gRPC server), sent every
     ``flush_interval_s`` of wall time as one frame: one ``send_columns`` per series, on the
-    writer thread. ``split``/``retention``/``asset`` cut the file into pieces as for MCAP
+    writer thread (by default every :data:`LIVE_FRAME_INTERVAL_S` with a gRPC server, else
+    every :data:`FILE_FRAME_INTERVAL_S`). ``split``/``retention``/``asset`` cut the file into pieces as for MCAP
     (then a gRPC server is fed by a second recording stream of its own, which is not split).
     ``shed=True`` (the live twin) sheds frames when the writer is behind; by default the loop
     waits for it.
@@ -386,11 +393,14 @@ class RerunSink(_FileSink):
     """
 
     def __init__(self, *, rrd_path: str | os.PathLike[str] | None = None,
-                 serve_grpc_port: int | None = None, flush_interval_s: float = 0.25,
+                 serve_grpc_port: int | None = None, flush_interval_s: float | None = None,
                  include_inputs: bool = True, split: SplitPolicy | None = None,
                  retention: Retention | None = None, asset: str | None = None,
                  queue_items: int = DEFAULT_QUEUE_ITEMS, shed: bool = False,
                  background: bool = True, stream_file: bool = True) -> None:
+        if flush_interval_s is None:
+            flush_interval_s = (LIVE_FRAME_INTERVAL_S if serve_grpc_port is not None
+                                else FILE_FRAME_INTERVAL_S)
         self.flush_interval_s = float(flush_interval_s)
         self.stream_file = bool(stream_file)
         self.shed = shed
