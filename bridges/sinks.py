@@ -377,8 +377,9 @@ class RerunSink(_FileSink):
     """Columnar Rerun logging (``.rrd`` file and/or a loopback gRPC server), sent every
     ``flush_interval_s`` of wall time as one frame: one ``send_columns`` per series, on the
     writer thread (by default every :data:`LIVE_FRAME_INTERVAL_S` with a gRPC server, else
-    every :data:`FILE_FRAME_INTERVAL_S`). ``split``/``retention``/``asset`` cut the file into pieces as for MCAP
-    (then a gRPC server is fed by a second recording stream of its own, which is not split).
+    every :data:`FILE_FRAME_INTERVAL_S`). ``split``/``retention``/``asset`` cut the file into
+    pieces as for MCAP (then a gRPC server is fed by a second recording stream of its own,
+    which is not split).
     ``shed=True`` (the live twin) sheds frames when the writer is behind; by default the loop
     waits for it.
 

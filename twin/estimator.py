@@ -9,34 +9,40 @@ random walk relative. ``consider`` parameters are never updated (Schmidt): their
 uncertainty widens the clearance's instead of biasing it. The rigid rotation is prescribed by
 the speed stream.
 
-Cycle: every ``update_every_samples`` samples (or so: a block is cut into cycles of about
-that many), one predict crosses them all (every sigma point
-in one compiled call, ``estimator_kernels.propagate_points``, each point with its own
-parameters; process noise is added before the propagation so that the predicted samples carry
-it). The update uses *every* accelerometer sample of the cycle: the stacked, whitened
-measurement (4 k values) is projected on the span of the sigma points' predicted samples (an
-orthonormal basis Q from one QR, cost linear in k). For the unscented transform's statistical
-linearisation this is exactly the stacked update (the rest of the measurement space carries
-noise only), done by filterpy's update on N values. The residual outside the span is what no
-state explains: its mean square estimates the sensor noise per channel (R adapts), and it
-enters the log-likelihood of the innovations (``log_likelihood``).
+Cycle: every ``update_every_samples`` samples (about: a block is cut into cycles of about
+that many), one predict crosses them all (every sigma point in one compiled call,
+``parallel_kernels.propagate_points``, each with its own parameters; process noise is added
+before the propagation so that the predicted samples carry it). The update uses *every*
+accelerometer sample of the cycle: the stacked, whitened measurement (4 k values) is
+projected on the span of the sigma points' predicted samples (an orthonormal basis Q from
+one QR, cost linear in k). For the unscented transform's statistical linearisation this is
+exactly the stacked update (the rest of the measurement space carries noise only), done by
+filterpy's update on N values. The residual outside the span is what no state explains: its
+mean square estimates the sensor noise per channel (R adapts), and it enters the
+log-likelihood of the innovations (``log_likelihood``).
 
 Derived virtual sensors (``twin.estimator_outputs``) are the unscented transform of the
 model's outputs through the posterior at every update. Safety (``twin.estimator_safety``,
 ``twin.estimator_health``): unusable samples are skipped per sample and channel; an update
 whose NIS ratio exceeds a gate is undone; a windowed NIS ratio monitors consistency; repeated
-rejections or a windowed ratio far off re-inflate the covariance (``recovering``).
+rejections or a windowed ratio far off re-inflate the covariance (``recovering``); recoveries
+back to back restart the filter from its prior (``restart_after_recoveries``).
 """
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
-from .estimator_health import FilterCounters, Health, NisMonitor, ResidualWhiteness
+from .estimator_health import (
+    FilterCounters,
+    Health,
+    NisMonitor,
+    RecoveryStreak,
+    ResidualWhiteness,
+)
 from .estimator_kernels import outputs_of_points
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
 from .estimator_safety import (
@@ -50,15 +56,16 @@ from .estimator_sensor import ANGLE_PARAMETERS, apply_sensor_states
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
 from .estimator_update import (
+    ProcessNoise,
     adapt_noise_variance,
     consider_update,
     cycle_bounds,
     prior_std,
-    process_noise,
     project_on_span,
     stacked_log_likelihood,
     tempering,
 )
+from .layout import SEG_TIN0, SEG_TL0
 from .model import CM, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
 from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
@@ -125,7 +132,7 @@ class VirtualSensor:
         self._y0 = np.array(y0, dtype=np.float64)
         self._pred_acc = np.empty((0, 0, 4))
         self.counters = FilterCounters()
-        self._q_cache: dict[tuple[float, float], np.ndarray] = {}
+        self.process_noise = ProcessNoise(tu, dim_x, self.parameter_index, self._consider)
         self.reset()
 
     # -- construction ----------------------------------------------------------------------
@@ -164,6 +171,8 @@ class VirtualSensor:
         self.log_likelihood = 0.0
         self._rejected_in_a_row = 0
         self._recovering_left = 0
+        self.streak = RecoveryStreak(2 * tu.recovery_updates)
+        self._restarted = False
         self._count = 0
         self._cycles = 0
         self._cold = y0 is None and tu.presettle_s > 0.0
@@ -219,20 +228,6 @@ class VirtualSensor:
 
     # -- one cycle -----------------------------------------------------------------------------
 
-    def process_noise(self, dt: float, speed_rad_s: float) -> np.ndarray:
-        """Q over one cycle (``twin.estimator_update.process_noise``), kept for the cycle
-        lengths and speed factors seen last (below the reference speed it never changes)."""
-        tu = self.tuning
-        f = max(1.0, abs(speed_rad_s) * 30.0 / math.pi / tu.process_reference_rpm)
-        key = (dt, f)
-        if key not in self._q_cache:
-            walks = {i: 0.0 if i in self._consider else getattr(tu, f"{name}_walk_per_sqrt_s")
-                     for name, i in self.parameter_index.items()}
-            if len(self._q_cache) > 16:
-                self._q_cache.clear()
-            self._q_cache[key] = process_noise(tu, self.dim_x, walks, dt, speed_rad_s)
-        return self._q_cache[key].copy()
-
     def _use_points(self, kind: str) -> None:
         """Switch to the filter of another sigma-point set, carrying the state over."""
         new, old = self._filters[kind], self.ukf
@@ -262,6 +257,16 @@ class VirtualSensor:
         self._rejected_in_a_row = 0
         self.monitor.clear()
         self.counters.recoveries += 1
+        self.streak.add(self.counters.updates)
+
+    def _restart(self, seg: np.ndarray) -> None:
+        """Start again from the prior, settled under ``seg``'s inputs (likelihood kept)."""
+        keep, c = (self.last_estimate, self.log_likelihood), self.tuning.clearance_prior_m
+        self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
+        self.last_estimate, self.log_likelihood = keep
+        self._presettle(seg)
+        self._restarted = True
+        self.counters.restarts += 1
 
     def _predict(self, segs: np.ndarray) -> bool:
         """The prior across ``segs``; False after a numerical failure (then re-inflated)."""
@@ -357,6 +362,8 @@ class VirtualSensor:
     def _cycle(self, segs: np.ndarray, acc_block: np.ndarray, t_ns: int) -> np.ndarray:
         """Predict across ``segs``, update with all its samples; returns the posterior aux."""
         tu, cnt = self.tuning, self.counters
+        if 0 < tu.restart_after_recoveries <= self.streak.count:
+            self._restart(segs[0])
         self._use_points(tu.startup_sigma_points if self._starting else tu.sigma_points)
         t0 = time.perf_counter()
         predicted = self._predict(segs)
@@ -370,9 +377,10 @@ class VirtualSensor:
     # -- outputs -----------------------------------------------------------------------------
 
     def health(self) -> Health:
-        if self._recovering_left > 0:
-            return Health.RECOVERING
         tu = self.tuning
+        settling = self._restarted and self._count * self.sample_period_s < tu.restart_settle_s
+        if self._recovering_left > 0 or settling:
+            return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded):
             return Health.DEGRADED

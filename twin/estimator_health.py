@@ -109,6 +109,8 @@ class FilterCounters:
     dead_channel_samples: int = 0
     samples_used: int = 0
     recoveries: int = 0
+    restarts: int = 0
+    """Restarts from the prior after recoveries back to back (``restart_after_recoveries``)."""
     numerical_failures: int = 0
     contractions: int = 0
     """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
@@ -116,3 +118,15 @@ class FilterCounters:
     """Predictions without the reference's correction (its shift out of bounds)."""
     predict_wall_s: float = 0.0
     update_wall_s: float = 0.0
+
+
+class RecoveryStreak:
+    """Recoveries back to back: each within ``window`` updates of the one before."""
+
+    def __init__(self, window: int) -> None:
+        self.window, self.count, self._last = window, 0, None
+
+    def add(self, update: int) -> None:
+        back_to_back = self._last is not None and update - self._last <= self.window
+        self.count = self.count + 1 if back_to_back else 1
+        self._last = update

@@ -193,6 +193,18 @@ class EstimatorTuning:
     """Factor on ``nis_gate_ratio`` while recovering: the re-inflated filter must let the data
     in to find its way back (with the usual gate a support 20 % softer than the twin's kept
     rejecting 90 % of the updates and never left ``recovering``)."""
+    restart_after_recoveries: int = 3
+    """Recoveries back to back (each within ``2 recovery_updates`` updates of the last) after
+    which the filter restarts from its prior under the current inputs, through the start-up
+    again (``recovering`` until ``startup_s`` has passed); 0: never. A re-inflation keeps the
+    mean it inflates around: a filter that lost the plant at start (STE x1.25 at 3500 rpm,
+    the clearance 10 um off) recovered around wrong means for 3.6 s and never came back; a
+    restart at 1.6 s found 17.1 +/- 0.17 um. Recoveries spaced further apart (a filter near
+    the plant but not consistent with it) keep the estimate."""
+    restart_settle_s: float = 1.0
+    """Data time after a restart during which health reads ``recovering``: the clearance
+    converges from its prior again (the benchmarks grant a cold start its first second too;
+    after the restart above it was 1.2 um off at 0.2 um sigma 0.7 s later)."""
     accel_limit_m_per_s2: float = 2e4
 
     def __post_init__(self) -> None:
@@ -212,12 +224,16 @@ class EstimatorTuning:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        v = self.restart_after_recoveries
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ParameterError(f"restart_after_recoveries must be an integer >= 0, got {v!r}")
         _check("merwe_alpha", self.merwe_alpha, 0.0, 1.0, hi_open=False)
         _check("merwe_beta", self.merwe_beta, 0.0, 10.0, lo_open=False)
         _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)
         _check("sigma_max_step_s", self.sigma_max_step_s, 1e-8, 1e-4, hi_open=False)
         _check("reference_max_step_s", self.reference_max_step_s, 0.0, 1e-4, False, False)
         _check("presettle_s", self.presettle_s, 0.0, 100.0, lo_open=False)
+        _check("restart_settle_s", self.restart_settle_s, 0.0, 100.0, lo_open=False)
         _check("startup_s", self.startup_s, 0.0, 100.0, lo_open=False)
         _check("noise_adapt_rate", self.noise_adapt_rate, 0.0, 1.0, False, False)
         _check("process_speed_exponent", self.process_speed_exponent, 0.0, 4.0, False, False)

@@ -94,6 +94,28 @@ def process_noise(tu: EstimatorTuning, dim_x: int, walks: dict[int, float], dt: 
     return q
 
 
+class ProcessNoise:
+    """:func:`process_noise` as a callable ``(dt, speed_rad_s)``, kept for the cycle lengths
+    and speed factors seen last (below the reference speed it never changes). The parameters
+    of ``parameter_index`` {name: state index} walk, but for those in ``consider``."""
+
+    def __init__(self, tu: EstimatorTuning, dim_x: int, parameter_index: dict[str, int],
+                 consider: list[int]) -> None:
+        self.tu, self.dim_x = tu, dim_x
+        self.walks = {i: 0.0 if i in consider else getattr(tu, f"{name}_walk_per_sqrt_s")
+                      for name, i in parameter_index.items()}
+        self._cache: dict[tuple[float, float], np.ndarray] = {}
+
+    def __call__(self, dt: float, speed_rad_s: float) -> np.ndarray:
+        f = max(1.0, abs(speed_rad_s) * 30.0 / math.pi / self.tu.process_reference_rpm)
+        key = (dt, f)
+        if key not in self._cache:
+            if len(self._cache) > 16:
+                self._cache.clear()
+            self._cache[key] = process_noise(self.tu, self.dim_x, self.walks, dt, speed_rad_s)
+        return self._cache[key].copy()
+
+
 def stacked_log_likelihood(nis: float, e_perp: np.ndarray, s: np.ndarray,
                            noise_var: np.ndarray, ok: np.ndarray) -> float:
     """Gaussian log-likelihood of one cycle's stacked innovations: the NIS on the span

@@ -14,6 +14,7 @@ import pytest
 from twin import estimator as estimator_module
 from twin.drives import Drive
 from twin.estimator import I_THETA, VirtualSensor
+from twin.estimator_health import RecoveryStreak
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
 from twin.params import song2025
@@ -96,6 +97,7 @@ def test_converges_to_the_plants_clearance_and_centre_distance(converged):
     assert e.health == "ok"
     assert 0.3 < e.nis < 1.6  # the NIS ratio of a consistent filter is about 1
     assert est.counters.reference_skips == 0  # a predictable vibration: always corrected
+    assert est.counters.restarts == 0  # nor ever lost
     # the dynamic centre distance against the plant's truth over the last half second
     errs, stds = [], []
     for _, ests in outs:
@@ -228,6 +230,55 @@ def test_a_mean_thrown_out_of_the_gearbox_is_refused(converged, monkeypatch):
     assert np.all(np.abs(est.state) <= bound)
     e = out.estimate
     assert abs(e.center_distance_m - truth[e.t_ns].center_distance_m) < 1e-4
+
+
+def test_recoveries_back_to_back_restart_from_the_prior(converged):
+    """A filter that re-inflates around a wrong mean again and again starts over from its
+    prior, says ``recovering`` while it converges again, and keeps its log-likelihood."""
+    est0, _, (segs, t_ns, acc), _ = converged
+    est = copy.deepcopy(est0)
+    tu = est.tuning
+    for _ in range(tu.restart_after_recoveries):
+        est.counters.updates += tu.recovery_updates  # each one a recovery window after the last
+        est._recover()
+    ll = est.log_likelihood
+    n = int(round(tu.restart_settle_s / DT)) // 2
+    ests = [x for _, es in feed(est, segs[:n], t_ns[:n], acc[:n]) for x in es]
+    assert est.counters.restarts == est0.counters.restarts + 1
+    assert ests[0].bearing_clearance_std_m > 1e-6  # the prior's width, not the posterior's
+    assert {x.health for x in ests} == {"recovering"}
+    assert est.log_likelihood != ll and abs(est.log_likelihood) > abs(ll) / 2
+
+
+def test_recoveries_far_apart_do_not_restart():
+    streak = RecoveryStreak(80)
+    for update in (0, 80, 160):
+        streak.add(update)
+    assert streak.count == 3
+    streak.add(241)
+    assert streak.count == 1
+
+
+def test_a_filter_whose_parameters_wandered_off_finds_the_plant_again(model):
+    """A lost start seen in a replay (STE x1.25, bench_mismatch): the parameters wandered to
+    where a wrong model half fits the data (mesh damping x0.21, the driven support x1.22,
+    sensor axes turned 12 deg, the clearance 19 um), and recoveries, which re-inflate around
+    that mean, kept it there (NIS ratio about 10 for 3 s). Put into a converged filter here,
+    they keep it lost without restarts (the clearance 10-11000 um off); it must end on the
+    plant."""
+    segs, t_ns, acc, truth, torques = plant_stream(17e-6, 3500.0, 3.0, seed=1)
+    k = 5000
+    est = VirtualSensor.from_params(song2025(), *torques, model=model)
+    feed(est, segs[:k], t_ns[:k], acc[:k])
+    assert est.parameter_names == ["hertz_constant", "support_stiffness", "mesh_damping",
+                                   "sensor_turn_pinion", "sensor_turn_gear"]
+    est.ukf.x[I_THETA:I_THETA + 6] = [0.631, 0.048, 0.195, -1.553, -0.22, -0.203]
+    ests = [x for _, es in feed(est, segs[k:], t_ns[k:], acc[k:]) for x in es]
+    assert est.counters.restarts >= 1
+    s = score(ests, truth, 17e-6, 2.5)
+    assert s["c_err"] < 2 * s["c_std"] + 0.1e-6
+    assert s["l_rms"] < 0.1e-6
+    assert "recovering" not in s["health"]
 
 
 def test_reset_returns_to_the_prior(converged, model):
