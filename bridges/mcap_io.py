@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import io
 import json
+import operator
 import os
 import signal
 import stat
@@ -654,6 +655,8 @@ def read_raw(
     """
     path = os.fspath(path)
     wanted = _norm_topics(topics)
+    # checked here: a bad bound raised inside the indexed read would pass for a damaged file
+    start_ns, end_ns = _time_bound("start_ns", start_ns), _time_bound("end_ns", end_ns)
     damage = ""
     if is_finished(path):
         try:
@@ -699,6 +702,16 @@ def read_raw(
     ]
     selected.sort(key=lambda m: m.log_time_ns)  # stable: file order among equal times
     yield from selected
+
+
+def _time_bound(name: str, value: Any) -> int | None:
+    if value is None:
+        return None
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError(f"{name} must be whole nanoseconds or None, not "
+                        f"{type(value).__name__}") from None
 
 
 def _check_summary_crc(f) -> None:

@@ -64,6 +64,19 @@ def test_raw_round_trip_ordered_and_filtered(tmp_path, compression):
     assert [m.log_time_ns for m in both] == list(range(1_100, 1_200, 2))
 
 
+def test_a_bad_time_bound_is_an_argument_error_not_a_damaged_file(tmp_path):
+    """Topics passed where the start time goes once read as 'the file is damaged'."""
+    path = tmp_path / "raw.mcap"
+    _write_two_topics(path, n=10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no CorruptFileWarning
+        with pytest.raises(TypeError, match="start_ns must be whole nanoseconds"):
+            list(bm.read_raw(path, ["/a/x"]))
+        with pytest.raises(TypeError, match="end_ns"):
+            list(bm.read_raw(path, end_ns=1.5e3))
+        assert len(list(bm.read_raw(path, start_ns=np.int64(1_004)))) == 16
+
+
 def test_out_of_order_writes_read_back_in_time_order(tmp_path):
     path = tmp_path / "ooo.mcap"
     with bm.McapWriter(path, chunk_size=256) as w:
