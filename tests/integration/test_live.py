@@ -162,8 +162,10 @@ def test_plant_and_twin_in_one_process_match_a_replay(tracker_factory):
             _wait(lambda: loop.blocks == 60, what="60 blocks")
             token.undeclare()
             _wait(lambda: loop.state == "stale_input", 5, "stale_input after the leave")
-            got = _drain_until(listener, lambda g: any(k.endswith("twin/status") and
-                               json.loads(p)["accepted"] == len(items) for k, p in g))
+            # the status saying so goes out through the Zenoh sink's thread: wait for it
+            got = _drain_until(listener, lambda g: any(
+                k.endswith("twin/status") and json.loads(p)["accepted"] == len(items)
+                and json.loads(p)["state"] == "stale_input" for k, p in g))
             # while stale, the twin still serves its last state to a late reader
             replies = {str(r.ok.key_expr): json.loads(r.ok.payload.to_bytes())
                        for r in ps.get(f"{prefix}/twin/last/*", timeout=5.0) if r.ok}
