@@ -42,6 +42,7 @@ from .estimator_health import (
     NisMonitor,
     RecoveryStreak,
     ResidualWhiteness,
+    RestartSettling,
 )
 from .estimator_kernels import outputs_of_points
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
@@ -172,7 +173,7 @@ class VirtualSensor:
         self._rejected_in_a_row = 0
         self._recovering_left = 0
         self.streak = RecoveryStreak(2 * tu.recovery_updates)
-        self._restarted = False
+        self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
         self._count = 0
         self._cycles = 0
         self._cold = y0 is None and tu.presettle_s > 0.0
@@ -265,7 +266,7 @@ class VirtualSensor:
         self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
         self.last_estimate, self.log_likelihood = keep
         self._presettle(seg)
-        self._restarted = True
+        self.settling.start()
         self.counters.restarts += 1
 
     def _predict(self, segs: np.ndarray) -> bool:
@@ -378,17 +379,14 @@ class VirtualSensor:
 
     def health(self) -> Health:
         tu = self.tuning
-        settling = self._restarted and self._count * self.sample_period_s < tu.restart_settle_s
-        if self._recovering_left > 0 or settling:
+        if self._recovering_left > 0 or self.settling.active:
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded):
             return Health.DEGRADED
-        limit = tu.parameter_drift_sigmas * self.prior_std()
-        for i in self.parameter_index.values():
-            if abs(self.ukf.x[i]) > limit[i]:
-                return Health.DEGRADED
-        return Health.OK
+        i = list(self.parameter_index.values())
+        drift = np.abs(self.ukf.x[i]) > tu.parameter_drift_sigmas * self.prior_std()[i]
+        return Health.DEGRADED if drift.any() else Health.OK
 
     @property
     def noise_std_m_per_s2(self) -> np.ndarray:
@@ -421,6 +419,7 @@ class VirtualSensor:
             center_distance_model_std_m=tu.center_distance_model_std_m,
             nis=self.monitor.mean(), health=self.health().value,
             noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())))
+        self.settling.add(self.last_estimate, self._count * self.sample_period_s)
         return mean[:N_AUX]
 
     @property

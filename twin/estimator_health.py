@@ -130,3 +130,28 @@ class RecoveryStreak:
         back_to_back = self._last is not None and update - self._last <= self.window
         self.count = self.count + 1 if back_to_back else 1
         self._last = update
+
+
+class RestartSettling:
+    """After a restart (:meth:`start`), settling until ``settle_s`` of data has passed and the
+    clearance has stopped moving: its mean over the last ``window`` estimates within 2 sigma
+    of the newest. After the restart of ``EstimatorTuning.restart_after_recoveries``, 1 s
+    alone left the clearance 1.2 um off at a 0.2 um sigma, still climbing; once settled, it
+    stays so until the next restart."""
+
+    def __init__(self, settle_s: float, window: int) -> None:
+        self.settle_s, self.active = settle_s, False
+        self._c: deque[float] = deque(maxlen=window)
+
+    def start(self) -> None:
+        self.active = True
+        self._c.clear()
+
+    def add(self, estimate, data_s: float) -> None:
+        """The newest ``Estimate``, ``data_s`` of data after the restart."""
+        if not self.active:
+            return
+        self._c.append(estimate.bearing_clearance_m)
+        moving = len(self._c) < self._c.maxlen or abs(
+            self._c[-1] - self._c[0]) > 2.0 * estimate.bearing_clearance_std_m
+        self.active = data_s < self.settle_s or moving

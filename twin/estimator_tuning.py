@@ -202,9 +202,10 @@ class EstimatorTuning:
     restart at 1.6 s found 17.1 +/- 0.17 um. Recoveries spaced further apart (a filter near
     the plant but not consistent with it) keep the estimate."""
     restart_settle_s: float = 1.0
-    """Data time after a restart during which health reads ``recovering``: the clearance
-    converges from its prior again (the benchmarks grant a cold start its first second too;
-    after the restart above it was 1.2 um off at 0.2 um sigma 0.7 s later)."""
+    """Least data time after a restart during which health reads ``recovering``, and longer
+    while the clearance still moves by more than 2 sigma over ``nis_window_updates``
+    (``estimator_health.RestartSettling``): it converges from its prior again, and after the
+    restart above it was 1.2 um off at a 0.2 um sigma 0.7 s later."""
     accel_limit_m_per_s2: float = 2e4
 
     def __post_init__(self) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ import pytest
 from twin import estimator as estimator_module
 from twin.drives import Drive
 from twin.estimator import I_THETA, VirtualSensor
-from twin.estimator_health import RecoveryStreak
+from twin.estimator_health import RecoveryStreak, RestartSettling
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
 from twin.params import song2025
@@ -248,6 +249,24 @@ def test_recoveries_back_to_back_restart_from_the_prior(converged):
     assert ests[0].bearing_clearance_std_m > 1e-6  # the prior's width, not the posterior's
     assert {x.health for x in ests} == {"recovering"}
     assert est.log_likelihood != ll and abs(est.log_likelihood) > abs(ll) / 2
+
+
+def test_after_a_restart_health_waits_for_the_clearance_to_stop_moving():
+    def est(c):
+        return SimpleNamespace(bearing_clearance_m=c, bearing_clearance_std_m=0.2e-6)
+
+    settle = RestartSettling(1.0, 40)
+    settle.add(est(15e-6), 2.0)
+    assert not settle.active  # never restarted
+    settle.start()
+    for k in range(150):  # climbing 0.02 um a cycle: 0.8 um a window, 4 sigma
+        settle.add(est(15e-6 + 0.02e-6 * k), 0.01 * k)
+    assert settle.active  # 1.5 s after the restart, still converging
+    for k in range(40):
+        settle.add(est(18e-6), 1.5 + 0.01 * k)
+    assert not settle.active
+    settle.add(est(30e-6), 2.0)
+    assert not settle.active  # settled until the next restart
 
 
 def test_recoveries_far_apart_do_not_restart():
