@@ -283,7 +283,7 @@ def sensor_corrections(knobs: list[Knob], coords: np.ndarray, sample_period_s: f
     return out
 
 
-def start_grid(knobs: list[Knob], max_points: int = 64) -> np.ndarray:
+def start_grid(knobs: list[Knob], max_points: int = 128) -> np.ndarray:
     """Start vectors (rows) of the multi-start: every combination of the knobs' start
     coordinates (:attr:`Knob.start_coordinates`), the default start first; beyond
     ``max_points`` each knob's starts are varied alone, the others at their defaults."""
@@ -299,7 +299,7 @@ def _multistart_fit(obj: _Objective, knobs: list[Knob], cfg: FitSettings):
     """least_squares from the best ``cfg.multistart_fits`` start vectors of :func:`start_grid`
     by their cost (one model run each), keeping the lowest final cost. Screening first keeps
     the cost near that of one fit while a start in the right basin (gravity a quarter turn
-    off, a STE amplitude 25 % off) is still found."""
+    off, K_b or the STE amplitude 25 % off) is still found."""
     grid = start_grid(knobs)
     costs = np.array([0.5 * float(np.sum(obj(x) ** 2)) for x in grid]) if len(grid) > 1 \
         else np.zeros(1)

@@ -22,16 +22,27 @@ def test_the_start_grid_combines_the_knobs_starts_default_first():
     knobs = resolve(["bearing.hertz_constant", "loads.gravity_direction",
                      "gears.ste_amplitude"])
     grid = start_grid(knobs)
-    assert grid.shape == (20, 3)
+    assert grid.shape == (100, 3)
     np.testing.assert_array_equal(grid[0], [0.0, 0.0, 0.0])
     assert set(grid[:, 1]) == {0.0, 90.0, 180.0, -90.0}
-    assert set(np.round(np.exp(grid[:, 2]), 12)) == {0.64, 0.8, 1.0, 1.25, 1.5625}
+    for col in (0, 2):  # K_b and the STE amplitude
+        assert set(np.round(np.exp(grid[:, col]), 12)) == {0.64, 0.8, 1.0, 1.25, 1.5625}
     # every start inside the bounds, none on them
     lo, hi = [k.lower for k in knobs], [k.upper for k in knobs]
     assert np.all((grid > lo) & (grid < hi))
     # too many combinations: each knob's starts alone
     one_at_a_time = start_grid(knobs, max_points=8)
-    assert one_at_a_time.shape == (1 + 3 + 4, 3)
+    assert one_at_a_time.shape == (1 + 4 + 3 + 4, 3)
+
+
+def test_every_k_b_factor_the_issue_names_lies_near_a_start():
+    """A K_b 20-40 % off the catalogue value (the paper's own is 4.5x off) starts within
+    12 % of one of the screened starts, where the fit finds it (the comment on the knob in
+    twin.calibration_knobs)."""
+    (knob,) = resolve(["bearing.hertz_constant"])
+    starts = np.exp(np.array(knob.start_coordinates))
+    for factor in np.geomspace(0.6, 1.7, 57):
+        assert np.min(np.abs(np.log(factor / starts))) <= 0.5 * math.log(1.25) + 1e-12
 
 
 def test_the_gravity_direction_is_reported_and_set_wrapped_into_one_turn():
@@ -73,6 +84,6 @@ def test_gravity_along_x_is_recovered_with_the_constants(gravity_along_x):
     record = json.loads(out.with_suffix(".calibration.json").read_text())
     ms = record["multistart"]
     # the fit started a quarter turn from the nominal, not at it
-    assert ms["screened"] == 4 and ms["best_start"][2] == 90.0
+    assert ms["screened"] == 5 * 4 and ms["best_start"][2] == 90.0
     assert json.loads(out.read_text())["loads"]["gravity_direction_deg"] == pytest.approx(
         g["value"])

@@ -71,8 +71,8 @@ def add_parser(sub) -> None:
                    help="bound on the optimiser's residual evaluations (default 40)")
     p.add_argument("--multistart-fits", type=int, default=2, metavar="N",
                    help="fits run from the N best of the screened start points (gravity "
-                        "direction a quarter turn apart, STE amplitude x1.25^-2 ... x1.25^2; "
-                        "default 2)")
+                        "direction a quarter turn apart, K_b and STE amplitude x1.25^-2 ... "
+                        "x1.25^2; default 2)")
     p.add_argument("--figure", action=argparse.BooleanOptionalAction, default=True,
                    help="write the residual spectrum as PNG next to --out (default on)")
     p.add_argument("--check", action=argparse.BooleanOptionalAction, default=True,
