@@ -82,9 +82,13 @@ class EstimatorTuning:
     the coarse step leaves is in the differences between points, the sensitivities. 100 us
     against 50 us (bench/bench_estimator.py --mismatch, 3500 rpm): the same clearance within
     0.05 um and the same coverage, at 0.7x the cost of the points."""
-    reference_max_step_s: float = 12.5e-6
+    reference_max_step_s: float = 10e-6
     """Finer step of a reference trajectory from the prior mean (defect correction of the
-    states and of every sample's accelerations); 0 disables it."""
+    states and of every sample's accelerations); 0 disables it. Its own error is in every
+    point's accelerations: with a 33 mm bore and the plant equal to the model, 12.5 us left
+    a coloured residual (lag-1 autocorrelation 0.40, health ``degraded`` throughout and
+    ``twin calibrate``'s check failing on a right fit); 10 us 0.09, 8.3 us 0.05, 5 us 0.03
+    (nominal bore: 0.065 at 12.5 us, 0.031 at 10 us), for a quarter more of its cost."""
     position_scale_m: float = 1e-6
     velocity_scale_m_per_s: float = 1e-3
     clearance_prior_m: float = 10e-6
@@ -95,8 +99,9 @@ class EstimatorTuning:
     clearance_model_std_m: float = 0.15e-6
     """The twin's own model error as a clearance std, added in quadrature to the filter's:
     with the plant equal to the model, the twin's coarser steps (100 / 12.5 us against the
-    plant's 5 us) move the clearance estimate by up to about 0.3 um at 3500 rpm, a bias the
-    noise-only posterior does not know of (bench/bench_estimator.py)."""
+    plant's 5 us; measured before the 10 us reference) move the clearance estimate by up to
+    about 0.3 um at 3500 rpm, a bias the noise-only posterior does not know of
+    (bench/bench_estimator.py)."""
     center_distance_model_std_m: float = 0.08e-6
     """The same for the centre distance. With the plant equal to the model its error is a
     slowly varying bias, against a noise-only std of 0.03 um: 0.01-0.04 um at steady 1000,
