@@ -39,17 +39,19 @@ def model():
 
 
 def plant_stream(clearance_m: float, rpm: float, duration_s: float, seed: int = 2,
-                 noise_m_per_s2: float = 0.1, sensor: SensorModel | None = None, **changes):
+                 noise_m_per_s2: float = 0.1, sensor: SensorModel | None = None,
+                 settle_s: float = SETTLE_S, **changes):
     """Segments, sample times, accelerations and truth of the plant, as the loop would give;
     ``changes``: the plant's parameters that differ from the twin's (dotted names, __ for .);
-    ``sensor``: the plant's accelerometer faults.
+    ``sensor``: the plant's accelerometer faults; ``settle_s``: the plant's run before the
+    data starts.
     """
     p = song2025().replace(**{"bearing.clearance_m": clearance_m},
                            **{k.replace("__", "."): v for k, v in changes.items()})
     drive = Drive.from_params(p, speed_rpm=rpm)
-    plant = Plant(p, drive, seed=seed, settle_s=SETTLE_S, sensor_model=sensor,
+    plant = Plant(p, drive, seed=seed, settle_s=settle_s, sensor_model=sensor,
                   accel_noise_rms_m_per_s2=noise_m_per_s2)
-    _, phi0 = segment_table(drive, -SETTLE_S, int(round(SETTLE_S / DT)), DT, 0.0)
+    _, phi0 = segment_table(drive, -settle_s, int(round(settle_s / DT)), DT, 0.0)
     t_ns, acc, truth = [], [], {}
     for s in plant.samples(duration_s):
         if isinstance(s, AccelBlock):
@@ -469,3 +471,24 @@ def test_a_hot_accelerometer_is_not_ok_when_the_gain_is_not_estimated(model):
     assert abs(late[-1].bearing_clearance_m - 17e-6) > 2 * late[-1].bearing_clearance_std_m
     assert est.whiteness.worst() > EstimatorTuning().residual_correlation_degraded
     assert all(x.health != "ok" for x in late)
+
+
+def test_a_twin_with_another_bore_finds_its_plant_white_and_ok():
+    """Plant and twin both with a 33 mm bore (the nominal is 23.5 mm): the reference
+    trajectory's own step error enters every point's accelerations, and at 12.5 us it left
+    a residual no state explains with a lag-1 autocorrelation of 0.40, so that health read
+    ``degraded`` with the exact parameters (and ``twin calibrate``'s check failed on a right
+    fit; 0.43 here). At the 10 us default it is 0.12-0.16, and health ``ok``."""
+    bore = {"gears.bore_radius_m": 0.033}
+    p = song2025().replace(**bore)
+    # the plant settled for a second: its start-up transient colours the residual too
+    segs, t_ns, acc, truth, torques = plant_stream(10e-6, 3500.0, 1.2, settle_s=1.0,
+                                                   gears__bore_radius_m=0.033)
+    est = VirtualSensor.from_params(p, *torques, model=build_model(p))
+    ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
+    s = score(ests, truth, 10e-6, 0.6)
+    print("33 mm bore:", s, "whiteness", est.whiteness.worst())
+    assert est.whiteness.worst() < est.tuning.residual_correlation_degraded
+    late = [x for x in ests if x.t_ns >= 0.6e9]
+    assert np.mean([x.health == "ok" for x in late]) >= 0.9
+    assert s["c_cov"] >= 0.9 and s["l_cov"] >= 0.9
