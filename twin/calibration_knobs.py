@@ -58,20 +58,20 @@ _LOG_BOUNDS = (math.log(0.2), math.log(5.0))
 """A factor of five either way covers every catalogue uncertainty the issue names."""
 
 
-def _log(name: str, fields: tuple[str, ...], unit: str, doc: str) -> Knob:
-    return Knob(name, "log", fields, unit, 1.0, *_LOG_BOUNDS, 0.0, doc)
-
-
 _RATIO_STARTS = tuple(k * math.log(1.25) for k in (0, -1, 1, -2, 2))
 """Starts a factor 1.25 apart, x0.64 to x1.56: every factor between lies within 12 % of one."""
+
+
+def _log(name: str, fields: tuple[str, ...], unit: str, doc: str,
+         starts: tuple[float, ...] = ()) -> Knob:
+    return Knob(name, "log", fields, unit, 1.0, *_LOG_BOUNDS, 0.0, doc, starts)
 
 PHYSICAL_KNOBS: tuple[Knob, ...] = (
     # K_b trades against the gravity direction (both set the pinion's static offset in the
     # bearing): from the nominal K_b a plant at x0.8 fitted gravity 141 deg off with a
     # residual 8-20 times the noise; from the x0.8 start, K_b to 0.002 % and the noise level
-    Knob("bearing.hertz_constant", "log", ("bearing.hertz_constant_N_per_m1p5",), "N/m^1.5",
-         1.0, *_LOG_BOUNDS, 0.0, "K_b of the driving ball bearing (Eq. 23)",
-         starts=_RATIO_STARTS),
+    _log("bearing.hertz_constant", ("bearing.hertz_constant_N_per_m1p5",), "N/m^1.5",
+         "K_b of the driving ball bearing (Eq. 23)", _RATIO_STARTS),
     _log("bearing.damping", ("bearing.damping_Ns_per_m",), "N s/m",
          "c_b of the driving bearing"),
     _log("driven_support.stiffness",
@@ -86,9 +86,8 @@ PHYSICAL_KNOBS: tuple[Knob, ...] = (
          "both dampings of the driven support, by one factor"),
     _log("gears.mesh_damping_ratio", ("gears.mesh_damping_ratio",), "1",
          "xi_m (Appendix B)"),
-    Knob("gears.ste_amplitude", "log", ("gears.ste_amplitude_m",), "m", 1.0, *_LOG_BOUNDS, 0.0,
-         "e_a, the static transmission error amplitude (Eq. 26)",
-         starts=_RATIO_STARTS),
+    _log("gears.ste_amplitude", ("gears.ste_amplitude_m",), "m",
+         "e_a, the static transmission error amplitude (Eq. 26)", _RATIO_STARTS),
     Knob("gears.bore_radius", "log", ("gears.bore_radius_m",), "m", 1.0, math.log(0.5),
          math.log(1.6), 0.0, "r_int of the fillet-foundation term: sets the mesh stiffness "
          "(each new value recomputes the tooth-compliance tables, ~1 s)"),

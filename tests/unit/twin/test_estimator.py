@@ -479,11 +479,11 @@ def test_a_twin_with_another_bore_finds_its_plant_white_and_ok():
     a residual no state explains with a lag-1 autocorrelation of 0.40, so that health read
     ``degraded`` with the exact parameters (and ``twin calibrate``'s check failed on a right
     fit; 0.43 here). At the 10 us default it is 0.12-0.16, and health ``ok``."""
-    bore = {"gears.bore_radius_m": 0.033}
-    p = song2025().replace(**bore)
+    bore_m = 0.033
+    p = song2025().replace(**{"gears.bore_radius_m": bore_m})
     # the plant settled for a second: its start-up transient colours the residual too
     segs, t_ns, acc, truth, torques = plant_stream(10e-6, 3500.0, 1.2, settle_s=1.0,
-                                                   gears__bore_radius_m=0.033)
+                                                   gears__bore_radius_m=bore_m)
     est = VirtualSensor.from_params(p, *torques, model=build_model(p))
     ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
     s = score(ests, truth, 10e-6, 0.6)
