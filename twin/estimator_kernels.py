@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .integrate import advance_segment
+from .integrate import advance_segment, advance_segment_from, inputs_join
 from .model import AUTO_FLANK, N_AUX, N_STATE, SEG_H, rhs
 
 
@@ -22,6 +22,33 @@ def _accelerations(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nda
     rhs(seg[SEG_H], y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, dy, aux)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def across_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
+                    comp_g: np.ndarray, clearance: float, max_step: float, out: np.ndarray,
+                    mode: int) -> None:
+    """Advance ``y`` across ``segs``; the accelerations at each segment's end go to ``out``
+    (k, 4): set (``mode`` 0), set negated (1) or added (2).
+
+    Where the inputs join continuously, the right-hand side at a segment's end, computed for
+    its accelerations, is also the first stage of the next segment's first step: one
+    evaluation of five per sample saved, with the same numbers up to rounding."""
+    dy = np.empty(N_STATE)
+    aux = np.empty(N_AUX)
+    for i in range(segs.shape[0]):
+        if i > 0 and inputs_join(segs[i - 1], segs[i]):
+            advance_segment_from(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux)
+        else:
+            advance_segment(y, segs[i], P, comp_p, comp_g, clearance, max_step)
+        _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
+        for c in range(4):
+            if mode == 0:
+                out[i, c] = dy[5 + c]
+            elif mode == 1:
+                out[i, c] = -dy[5 + c]
+            else:
+                out[i, c] += dy[5 + c]
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def reference_correction(y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: float,
                          segs: np.ndarray, comp_p: np.ndarray, comp_g: np.ndarray,
@@ -29,18 +56,9 @@ def reference_correction(y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: fl
                          d_end: np.ndarray) -> None:
     """Fine-minus-coarse differences of the reference (``d_acc`` (k, 4) at every sample,
     ``d_end`` at the end); ``y_ref`` ends on the fine trajectory."""
-    dy = np.empty(N_STATE)
-    aux = np.empty(N_AUX)
     coarse = y_ref.copy()
-    for i in range(segs.shape[0]):
-        advance_segment(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, max_step)
-        advance_segment(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, ref_step)
-        _accelerations(coarse, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
-        for c in range(4):
-            d_acc[i, c] = -dy[5 + c]
-        _accelerations(y_ref, segs[i], P_ref, comp_p, comp_g, clearance_ref, dy, aux)
-        for c in range(4):
-            d_acc[i, c] += dy[5 + c]
+    across_segments(coarse, segs, P_ref, comp_p, comp_g, clearance_ref, max_step, d_acc, 1)
+    across_segments(y_ref, segs, P_ref, comp_p, comp_g, clearance_ref, ref_step, d_acc, 2)
     for j in range(N_STATE):
         d_end[j] = y_ref[j] - coarse[j]
 
@@ -50,14 +68,8 @@ def advance_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, segs:
                    comp_p: np.ndarray, comp_g: np.ndarray, max_step: float, acc: np.ndarray,
                    lo: int, hi: int) -> None:
     """Points ``lo:hi`` across ``segs``, their uncorrected accelerations into ``acc``."""
-    dyn = np.empty(N_STATE)
-    auxn = np.empty(N_AUX)
     for n in range(lo, hi):
-        for i in range(segs.shape[0]):
-            advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
-            _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
-            for c in range(4):
-                acc[n, i, c] = dyn[5 + c]
+        across_segments(ys[n], segs, Ps[n], comp_p, comp_g, clearances[n], max_step, acc[n], 0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -39,6 +39,10 @@ from .layout import (
     NSEG,
     SEG_H,
     SEG_PHI0,
+    SEG_TIN0,
+    SEG_TIN1,
+    SEG_TL0,
+    SEG_TL1,
     SEG_W0,
     SEG_W1,
     ZP,
@@ -93,9 +97,48 @@ def _flank_at(p_drive: float, p_back: float) -> int:
 def advance_segment(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
                     comp_g: np.ndarray, clearance: float, max_step: float) -> int:
     """Advance ``y`` in place across one input segment; returns the number of RK4 steps."""
+    return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, np.empty(N_STATE),
+                    np.empty(N_AUX), False)
+
+
+@njit(cache=True, error_model="numpy")
+def advance_segment_from(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
+                         comp_g: np.ndarray, clearance: float, max_step: float,
+                         dy0: np.ndarray, aux0: np.ndarray) -> int:
+    """:func:`advance_segment` whose first stage is given: ``dy0`` and ``aux0`` are the
+    right-hand side and the derived outputs at the segment's start (``rhs`` with
+    ``AUTO_FLANK`` and aux), e.g. those a caller has just computed at the end of the
+    previous segment when the inputs join continuously (:func:`inputs_join`). Both arrays
+    are used as work space and overwritten."""
+    return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, dy0, aux0, True)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def inputs_join(prev: np.ndarray, nxt: np.ndarray) -> bool:
+    """Whether the inputs at the end of segment ``prev`` are those at the start of ``nxt``:
+    the same speed, speed rate, torques and angle (the rate and the angle to rounding: a
+    piecewise-linear speed has a rate that jumps at the knots of its samples, and there the
+    right-hand side does too)."""
+    h = prev[SEG_H]
+    if h <= 0.0 or nxt[SEG_H] <= 0.0:
+        return False
+    if (prev[SEG_W1] != nxt[SEG_W0] or prev[SEG_TIN1] != nxt[SEG_TIN0]
+            or prev[SEG_TL1] != nxt[SEG_TL0]):
+        return False
+    wdot_prev = (prev[SEG_W1] - prev[SEG_W0]) / h
+    wdot_next = (nxt[SEG_W1] - nxt[SEG_W0]) / nxt[SEG_H]
+    if abs(wdot_next - wdot_prev) > 1e-9 * max(abs(wdot_prev), abs(wdot_next)):
+        return False
+    phi_end = prev[SEG_PHI0] + prev[SEG_W0] * h + 0.5 * wdot_prev * h * h
+    return abs(nxt[SEG_PHI0] - phi_end) <= 1e-12 * (1.0 + abs(phi_end))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _advance(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
+             comp_g: np.ndarray, clearance: float, max_step: float, k1: np.ndarray,
+             aux: np.ndarray, first_given: bool) -> int:
     h_total = seg[SEG_H]
     pitch = 2.0 * math.pi / P[ZP]
-    k1 = np.empty(N_STATE)
     k2 = np.empty(N_STATE)
     k3 = np.empty(N_STATE)
     k4 = np.empty(N_STATE)
@@ -108,14 +151,14 @@ def advance_segment(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
     # segment is finished with plain steps, so that one call can never hang the loop.
     max_cut_steps = MAX_CUTS_PER_STEP * (int(h_total / max_step) + 1) + 64
     no_aux = np.empty(0)
-    aux = np.empty(N_AUX)
     while tau < h_total:
         h = min(max_step, h_total - tau)
         if h_total - tau - h < min_dt:
             h = h_total - tau
         # first stage with the contact that holds now; it also reports the contact phases and
         # the penetrations of both flanks with their rates
-        rhs(tau, y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, k1, aux)
+        if not (first_given and n_steps == 0):
+            rhs(tau, y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, k1, aux)
         v_in, v_out, r_in, r_out = aux[A_VIN], aux[A_VOUT], aux[A_RIN], aux[A_ROUT]
         p_d, r_d, p_b, r_b = aux[A_PD], aux[A_PDR], aux[A_PB], aux[A_PBR]
         if n_steps < max_cut_steps:

@@ -39,13 +39,12 @@ from numba import njit, prange
 from threadpoolctl import ThreadpoolController
 
 from .estimator_kernels import (
-    _accelerations,
+    across_segments,
     advance_points,
     apply_correction,
     reference_correction,
 )
-from .integrate import advance_segment
-from .model import N_AUX, N_STATE
+from .model import N_STATE
 
 __all__ = ["propagate_points", "configure", "threads", "scheme", "blas_on_one_thread"]
 
@@ -149,13 +148,7 @@ def _workers(n: int) -> _Workers:
 @njit(cache=True, parallel=True, error_model="numpy")
 def _advance_prange(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc):
     for n in prange(ys.shape[0]):
-        dyn = np.empty(N_STATE)
-        auxn = np.empty(N_AUX)
-        for i in range(segs.shape[0]):
-            advance_segment(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], max_step)
-            _accelerations(ys[n], segs[i], Ps[n], comp_p, comp_g, clearances[n], dyn, auxn)
-            for c in range(4):
-                acc[n, i, c] = dyn[5 + c]
+        across_segments(ys[n], segs, Ps[n], comp_p, comp_g, clearances[n], max_step, acc[n], 0)
 
 
 # -- the entry point ---------------------------------------------------------------------------

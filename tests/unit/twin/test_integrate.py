@@ -96,3 +96,69 @@ def test_batch_propagation_equals_one_by_one(model):
         np.testing.assert_array_equal(batch[i], y)
     # the clearance argument matters: different clearances give different states
     assert np.abs(batch[0, :2] - batch[-1, :2]).max() > 1e-7
+
+
+def _segments(k, rpm, rate_rad_s2=0.0, rate_from=0):
+    """k segments of 100 us at 300 N m: constant speed, then a ramp of ``rate_rad_s2`` from
+    segment ``rate_from`` on (a jump of the speed's rate there)."""
+    from twin.integrate import chain_angles
+    from twin.model import NSEG, SEG_H, SEG_TIN0, SEG_TIN1, SEG_TL0, SEG_TL1, SEG_W0, SEG_W1
+
+    h = 1e-4
+    t = np.arange(k + 1) * h
+    w = rpm * math.pi / 30.0 + rate_rad_s2 * np.clip(t - rate_from * h, 0.0, None)
+    segs = np.zeros((k, NSEG))
+    segs[:, SEG_H] = h
+    segs[:, SEG_W0], segs[:, SEG_W1] = w[:-1], w[1:]
+    segs[:, SEG_TIN0] = segs[:, SEG_TIN1] = 300.0
+    segs[:, SEG_TL0] = segs[:, SEG_TL1] = 300.0
+    return chain_angles(segs)
+
+
+def test_inputs_join_only_where_speed_rate_torques_and_angle_continue():
+    from twin.integrate import inputs_join
+    from twin.model import SEG_PHI0, SEG_TIN0, SEG_TL1
+
+    const = _segments(4, 3500.0)
+    ramp = _segments(4, 3500.0, 2000.0)
+    kink = _segments(4, 3500.0, 2000.0, rate_from=2)
+    assert inputs_join(const[0], const[1]) and inputs_join(ramp[1], ramp[2])
+    assert inputs_join(kink[0], kink[1]) and not inputs_join(kink[1], kink[2])
+    for col, dv in ((SEG_TIN0, 1e-9), (SEG_PHI0, 1e-6)):
+        nxt = const[1].copy()
+        nxt[col] += dv
+        assert not inputs_join(const[0], nxt), col
+    prev = const[0].copy()
+    prev[SEG_TL1] += 1.0
+    assert not inputs_join(prev, const[1])
+
+
+@pytest.mark.parametrize("rate_from", [None, 0, 37])
+def test_points_reuse_a_segments_end_as_the_next_first_stage_to_rounding(model, rate_from):
+    """advance_points takes the right-hand side at a segment's end (its accelerations) as
+    the next segment's first stage where the inputs join: it equals stepping each segment
+    afresh to rounding, at constant speed, on a ramp and across a jump of the speed's rate
+    (segment 37), where it steps afresh."""
+    from twin.estimator_kernels import _accelerations, advance_points
+
+    segs = _segments(60, 3500.0, 0.0 if rate_from is None else 3000.0, rate_from or 0)
+    y0 = _start(model, 3500.0)
+    ys = np.ascontiguousarray(y0[None, :] + np.outer([0.0, 1.0, -1.0], np.r_[
+        np.full(5, 2e-7), np.full(5, 2e-4)]))
+    ps = np.repeat(model.P[None, :], 3, axis=0)
+    cl = np.full(3, model.clearance_m)
+    acc = np.empty((3, segs.shape[0], 4))
+    fresh_y, fresh_acc = ys.copy(), np.empty_like(acc)
+    advance_points(ys, ps, cl, segs, model.comp_p, model.comp_g, 100e-6, acc, 0, 3)
+    dy, aux = np.empty(N_STATE), np.empty(N_AUX)
+    for n in range(3):
+        for i in range(segs.shape[0]):
+            advance_segment(fresh_y[n], segs[i], model.P, model.comp_p, model.comp_g,
+                            cl[n], 100e-6)
+            _accelerations(fresh_y[n], segs[i], model.P, model.comp_p, model.comp_g, cl[n],
+                           dy, aux)
+            fresh_acc[n, i] = dy[5:9]
+    # compiled floats round differently in another build: tolerances of the arrays' scale
+    assert np.abs(acc - fresh_acc).max() <= 1e-9 * np.abs(fresh_acc).max()
+    for j in range(N_STATE):
+        assert np.abs(ys[:, j] - fresh_y[:, j]).max() <= 1e-9 * np.abs(fresh_y[:, j]).max()
