@@ -44,7 +44,7 @@ from .estimator_health import (
     ResidualWhiteness,
     RestartSettling,
 )
-from .estimator_kernels import outputs_of_points
+from .estimator_kernels import outputs_of_points, scaled_constants
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
 from .estimator_safety import (
     contract_points,
@@ -117,6 +117,10 @@ class VirtualSensor:
         self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
         """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
+        # (state, constant's column) of every factor the parameters put on the model
+        self._factor_columns = np.array(
+            [(i, col) for name, i in self.parameter_index.items()
+             for col in PARAMETER_COLUMNS.get(name, ())], dtype=np.int64).reshape(-1, 2)
         self._consider = [self.parameter_index[n] for n in self.parameter_names
                           if roles[n] == "consider"]
         self.dim_x = dim_x = I_THETA + 1 + len(self.parameter_names)
@@ -188,12 +192,8 @@ class VirtualSensor:
 
     def constants_of(self, sigmas: np.ndarray) -> np.ndarray:
         """The model's packed constants of every point (rows), with its parameter factors."""
-        ps = np.repeat(self.model.P[None, :], sigmas.shape[0], axis=0)
-        for name, i in self.parameter_index.items():
-            f = np.exp(np.clip(sigmas[:, i], -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
-            for col in PARAMETER_COLUMNS.get(name, ()):
-                ps[:, col] *= f
-        return ps
+        return scaled_constants(self.model.P, np.ascontiguousarray(sigmas),
+                                self._factor_columns, PARAMETER_LN_BOUND)
 
     def _fx(self, sigmas: np.ndarray, dt: float, segs: np.ndarray) -> np.ndarray:
         """All sigma points across ``segs`` in one compiled call; keeps every point's

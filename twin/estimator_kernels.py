@@ -7,6 +7,8 @@ point. The loop over the points is the one to parallelise.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -106,6 +108,22 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
         reference_correction(y_ref, P_ref, clearance_ref, segs, comp_p, comp_g, max_step,
                              ref_step, d_acc, d_end)
         apply_correction(ys, acc, d_acc, d_end)
+
+
+@njit(cache=True, error_model="numpy")
+def scaled_constants(P: np.ndarray, sigmas: np.ndarray, factor_columns: np.ndarray,
+                     ln_bound: float) -> np.ndarray:
+    """The packed constants ``P`` of every point (rows of ``sigmas``): each column of
+    ``factor_columns`` (rows: state, column) times exp of that state, clipped to
+    +/- ``ln_bound``."""
+    ps = np.empty((sigmas.shape[0], P.size))
+    for n in range(sigmas.shape[0]):
+        for c in range(P.size):
+            ps[n, c] = P[c]
+        for r in range(factor_columns.shape[0]):
+            i, col = factor_columns[r, 0], factor_columns[r, 1]
+            ps[n, col] *= math.exp(min(max(sigmas[n, i], -ln_bound), ln_bound))
+    return ps
 
 
 @njit(cache=True, error_model="numpy")

@@ -5,23 +5,47 @@ re-inflation of a filter that has lost the plant."""
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 
 
+@njit(cache=True, error_model="numpy")
 def usable_samples(block: np.ndarray, limit: float) -> np.ndarray:
     """Per sample and channel: finite, below ``limit`` in magnitude, and the channel not
     stuck (a live, noisy sensor never repeats itself bit for bit across a cycle)."""
-    ok = np.isfinite(block) & (np.abs(block) < limit)
-    if block.shape[0] >= 2:
-        ok &= ~np.all(block == block[-1], axis=0)[None, :]
+    n, m = block.shape
+    ok = np.empty((n, m), dtype=np.bool_)
+    for c in range(m):
+        stuck = n >= 2
+        last = block[n - 1, c]
+        for r in range(n):
+            v = block[r, c]
+            ok[r, c] = np.isfinite(v) and abs(v) < limit
+            if stuck and not v == last:  # NaN is never equal: never stuck
+                stuck = False
+        if stuck:
+            for r in range(n):
+                ok[r, c] = False
     return ok
 
 
+@njit(cache=True, error_model="numpy")
 def physical(x: np.ndarray, p: np.ndarray, scale: np.ndarray, bound: np.ndarray) -> bool:
     """Whether the filter state ``x`` and covariance ``p`` are finite and the model
     coordinates of ``x`` (scaled by ``scale``) within ``bound`` (SI): a mean beyond it is no
     state of the gearbox, and the stepper would crawl through it."""
-    y = x[:scale.size] * scale
-    return bool(np.all(np.isfinite(x)) and np.all(np.isfinite(p)) and np.all(np.abs(y) <= bound))
+    for v in x:
+        if not np.isfinite(v):
+            return False
+    for i in range(p.shape[0]):
+        for j in range(p.shape[1]):
+            if not np.isfinite(p[i, j]):
+                return False
+    for i in range(scale.size):
+        if not abs(x[i] * scale[i]) <= bound[i]:
+            return False
+    return True
 
 
 def symmetric_positive(p: np.ndarray) -> np.ndarray:

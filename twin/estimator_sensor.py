@@ -13,7 +13,12 @@ clearance is unmoved (``bench/bench_estimator.py``). The gain is off by default
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
+
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 
 SENSOR_PARAMETERS = ("sensor_gain", "sensor_turn_pinion", "sensor_turn_gear")
 ANGLE_PARAMETERS = ("sensor_turn_pinion", "sensor_turn_gear")
@@ -28,15 +33,30 @@ def apply_sensor_states(acc: np.ndarray, sigmas: np.ndarray, index: dict[str, in
                         ln_bound: float) -> None:
     """Each point's predicted samples ``acc`` (N, k, 4) as its sensors read them, in place:
     the turns of the pairs, then the gain (``index``: the states' columns in ``sigmas``)."""
-    for name, j in PAIR_COLUMN.items():
-        i = index.get(name)
-        if i is None:
-            continue
-        th = np.clip(sigmas[:, i], -MAX_TURN_RAD, MAX_TURN_RAD)[:, None]
-        c, s = np.cos(th), np.sin(th)
-        x, y = acc[:, :, j].copy(), acc[:, :, j + 1].copy()
-        acc[:, :, j] = c * x + s * y
-        acc[:, :, j + 1] = c * y - s * x
-    g = index.get("sensor_gain")
-    if g is not None:
-        acc *= np.exp(np.clip(sigmas[:, g], -ln_bound, ln_bound))[:, None, None]
+    cols = np.array([index.get(name, -1) for name in (*PAIR_COLUMN, "sensor_gain")])
+    if (cols >= 0).any():
+        _turn_and_gain(acc, sigmas, cols, ln_bound)
+
+
+@njit(cache=True, error_model="numpy")
+def _turn_and_gain(acc: np.ndarray, sigmas: np.ndarray, cols: np.ndarray,
+                   ln_bound: float) -> None:
+    """``apply_sensor_states`` compiled: ``cols`` holds the state columns of the pinion's
+    turn, the gear's turn and the gain (-1: not in the state)."""
+    for n in range(acc.shape[0]):
+        for pair in range(2):
+            i = cols[pair]
+            if i < 0:
+                continue
+            th = min(max(sigmas[n, i], -MAX_TURN_RAD), MAX_TURN_RAD)
+            c, s = math.cos(th), math.sin(th)
+            j = 2 * pair
+            for t in range(acc.shape[1]):
+                x, y = acc[n, t, j], acc[n, t, j + 1]
+                acc[n, t, j] = c * x + s * y
+                acc[n, t, j + 1] = c * y - s * x
+        if cols[2] >= 0:
+            g = math.exp(min(max(sigmas[n, cols[2]], -ln_bound), ln_bound))
+            for t in range(acc.shape[1]):
+                for ch in range(acc.shape[2]):
+                    acc[n, t, ch] *= g

@@ -81,3 +81,31 @@ def test_a_state_is_physical_only_finite_and_within_its_bound():
     assert not physical(np.array([0.0, 0.0, np.nan]), p, scale, bound)
     p[2, 1] = np.inf
     assert not physical(np.zeros(3), p, scale, bound)
+
+
+def test_compiled_checks_agree_with_their_numpy_definitions():
+    """usable_samples and physical are compiled loops; their definitions in numpy (a second
+    implementation) on random blocks with NaN, inf, stuck and out-of-range values."""
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        n = int(rng.integers(1, 6))
+        block = rng.normal(0.0, 1.0, (n, 4))
+        if rng.random() < 0.4:
+            block[:, rng.integers(4)] = 0.5  # stuck
+        for bad in (np.nan, np.inf, 3.0):
+            if rng.random() < 0.3:
+                block[rng.integers(n), rng.integers(4)] = bad
+        expect = np.isfinite(block) & (np.abs(block) < 2.0)
+        if n >= 2:
+            expect &= ~np.all(block == block[-1], axis=0)[None, :]
+        np.testing.assert_array_equal(usable_samples(block, 2.0), expect)
+        x, p = rng.normal(0.0, 1.0, 16), rng.normal(0.0, 1.0, (16, 16))
+        if rng.random() < 0.2:
+            x[rng.integers(16)] = np.nan
+        if rng.random() < 0.2:
+            p[rng.integers(16), rng.integers(16)] = np.inf
+        scale, bound = np.abs(rng.normal(1.0, 0.5, 10)), np.full(10, 2.0)
+        y = x[:10] * scale
+        expect_ok = bool(np.isfinite(x).all() and np.isfinite(p).all()
+                         and (np.abs(y) <= bound).all())
+        assert physical(x, p, scale, bound) == expect_ok

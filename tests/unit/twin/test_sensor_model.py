@@ -237,3 +237,22 @@ def test_twin_plant_takes_the_sensor_flags():
     biased = first_block(["--accel-bias", "0.5,0,0,-2"])
     np.testing.assert_allclose(biased - ideal, np.tile([0.5, 0.0, 0.0, -2.0], (100, 1)),
                                atol=1e-9)
+
+
+def test_the_filters_sensor_states_read_as_the_plants_sensor_chain():
+    """twin.estimator_sensor (compiled, per sigma point) turns and scales the predicted
+    samples as the plant's SensorChain does with the same misalignment and a common gain: two
+    implementations of one sensor model."""
+    from twin.estimator_sensor import apply_sensor_states
+
+    theta_deg, gain = (2.0, -7.5), 1.03
+    x = np.random.default_rng(3).normal(0.0, 50.0, size=(200, 4))
+    plant = SensorChain(SensorModel(misalignment_deg=theta_deg, gain=(gain,) * 4), FS)
+    index = {"sensor_gain": 2, "sensor_turn_pinion": 0, "sensor_turn_gear": 1}
+    sigmas = np.zeros((3, 3))
+    sigmas[1, 0], sigmas[1, 1], sigmas[1, 2] = np.radians(theta_deg[0]), np.radians(
+        theta_deg[1]), math.log(gain)
+    acc = np.repeat(x[None, :, :], 3, axis=0)
+    apply_sensor_states(acc, sigmas, index, 1.5)
+    np.testing.assert_array_equal(acc[0], x)  # the nominal point reads the model
+    np.testing.assert_allclose(acc[1], plant.process(x), rtol=0, atol=1e-12 * np.abs(x).max())
