@@ -321,6 +321,9 @@ class VirtualSensor:
             # the residual outside the span is noise unless the model has lost the plant
             adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m,
                                  tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
+            if self._starting:  # the misfit at start is the state's, not the sensor's
+                cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2
+                np.minimum(self.noise_var, cap * cap, out=self.noise_var)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape)
         sane = physical(ukf.x, ukf.P, self.scale, self._state_bound)

@@ -492,3 +492,24 @@ def test_a_twin_with_another_bore_finds_its_plant_white_and_ok():
     late = [x for x in ests if x.t_ns >= 0.6e9]
     assert np.mean([x.health == "ok" for x in late]) >= 0.9
     assert s["c_cov"] >= 0.9 and s["l_cov"] >= 0.9
+
+
+def test_a_start_up_misfit_is_not_learnt_as_sensor_noise():
+    """Plant and twin both with an STE 1.25 times the nominal (what ``twin calibrate`` finds
+    on such a gearbox): the first updates miss by far more than the sensor noise. Learnt as
+    noise, that misfit drove the noise std from 0.2 to 7.5 m/s^2 within the start-up, the
+    filter stopped listening, recovered three times and restarted, and after 0.5 s its
+    clearance band covered the truth 87 % of the time, its centre distance's 46 % (checked
+    with the cap lifted). Capped during the start-up (``startup_noise_std_cap``), it finds
+    the plant within 0.5 s."""
+    ea = 1.25 * song2025().gears.ste_amplitude_m
+    p = song2025().replace(**{"gears.ste_amplitude_m": ea})
+    segs, t_ns, acc, truth, torques = plant_stream(17e-6, 3500.0, 1.5, seed=1, settle_s=0.5,
+                                                   gears__ste_amplitude_m=ea)
+    est = VirtualSensor.from_params(p, *torques, model=build_model(p))
+    ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
+    s = score(ests, truth, 17e-6, 0.5)
+    print("STE x1.25:", s, "counters", est.counters)
+    assert est.counters.restarts == 0
+    assert s["c_cov"] >= 0.95 and s["l_cov"] >= 0.9 and s["c_err"] < 0.35e-6
+    assert est.last_estimate.accel_noise_std_m_per_s2 < 0.5
