@@ -117,8 +117,7 @@ class VirtualSensor:
         self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
         """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
-        # (state, constant's column) of every factor the parameters put on the model
-        self._factor_columns = np.array(
+        self._factor_columns = np.array(  # rows (state, constant's column): see scaled_constants
             [(i, col) for name, i in self.parameter_index.items()
              for col in PARAMETER_COLUMNS.get(name, ())], dtype=np.int64).reshape(-1, 2)
         self._consider = [self.parameter_index[n] for n in self.parameter_names
@@ -319,11 +318,10 @@ class VirtualSensor:
         cnt.samples_used += m
         if not self._recovering_left and tu.noise_adapt_rate > 0.0:
             # the residual outside the span is noise unless the model has lost the plant
-            adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m,
-                                 tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2)
-            if self._starting:  # the misfit at start is the state's, not the sensor's
-                cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2
-                np.minimum(self.noise_var, cap * cap, out=self.noise_var)
+            # at start much of the misfit is the state's, not the sensor's: capped
+            cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2 if self._starting else 0.0
+            adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m, tu.noise_adapt_rate,
+                                 tu.noise_floor_m_per_s2 ** 2, cap * cap or np.inf)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape)
         sane = physical(ukf.x, ukf.P, self.scale, self._state_bound)

@@ -41,13 +41,14 @@ def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
 
 def adapt_noise_variance(noise_var: np.ndarray, e_perp: np.ndarray, ok: np.ndarray,
                          mask: np.ndarray, span_share: float, rate: float,
-                         floor_var: float) -> None:
+                         floor_var: float, ceiling_var: float = np.inf) -> None:
     """Update the per-channel noise variances in place from the whitened residual outside the
     span (``project_on_span``): its mean square per degree of freedom is 1 when R is right.
 
     ``ok`` (k, channels) says which samples were used, ``mask`` is its ravel, ``span_share``
     r / m the share of the degrees of freedom the span took. Each channel's ratio is capped at
-    ``NOISE_RATIO_CAP`` and enters an exponential mean with weight ``rate``.
+    ``NOISE_RATIO_CAP`` and enters an exponential mean with weight ``rate``; the variances
+    stay within ``floor_var`` and ``ceiling_var``.
     """
     if span_share >= 0.5:
         return  # too few samples outside the span to say anything
@@ -58,7 +59,7 @@ def adapt_noise_variance(noise_var: np.ndarray, e_perp: np.ndarray, ok: np.ndarr
     has = n >= 4
     ratio = np.minimum(sq[has] / n[has], NOISE_RATIO_CAP)
     noise_var[has] *= (1.0 - rate) + rate * ratio
-    np.maximum(noise_var, floor_var, out=noise_var)
+    np.clip(noise_var, floor_var, max(floor_var, ceiling_var), out=noise_var)
 
 
 def consider_update(x_prior: np.ndarray, p_prior: np.ndarray, k: np.ndarray, s: np.ndarray,

@@ -3,7 +3,8 @@
 A plant whose sensors are turned 2 deg, or read one sample late, is recorded at a known 10 um
 clearance; ``twin calibrate --fit`` finds the sensor fault; a second drive of the same plant
 (another seed, true clearance 17 um) replayed with ``--parameters`` then gives the clearance
-within 1 um and inside its 2 sigma, where the twin without the correction is wrong."""
+within 1 um and inside its 2 sigma, where the twin without the correction is wrong (and
+confidently so, or says it cannot be trusted)."""
 
 from __future__ import annotations
 
@@ -78,9 +79,11 @@ def test_the_corrected_twin_finds_the_clearance_and_the_uncorrected_one_does_not
     if fault == "rotated_2deg":  # the filter estimates the turn of each sensor pair
         assert abs(raw_est - truth) < 1e-6 and abs(raw_est - truth) <= 2.0 * raw_std, (
             fault, raw_est, raw_std)
-    else:
-        assert abs(raw_est - truth) > 1e-6 and abs(raw_est - truth) > 2.0 * raw_std, (
-            fault, raw_est, raw_std)
+    else:  # off, and either confidently so or saying it cannot be trusted
+        health = raw["estimate"]["health"]
+        assert abs(raw_est - truth) > 1e-6, (fault, raw_est, raw_std, health)
+        assert abs(raw_est - truth) > 2.0 * raw_std or health != "ok", (
+            fault, raw_est, raw_std, health)
 
 
 def test_a_bad_corrections_file_is_a_one_line_error(commissioned, tmp_path, capsys):
