@@ -9,24 +9,20 @@ random walk relative. ``consider`` parameters are never updated (Schmidt): their
 uncertainty widens the clearance's instead of biasing it. The rigid rotation is prescribed by
 the speed stream.
 
-Cycle: every ``update_every_samples`` samples (about: a block is cut into cycles of about
-that many), one predict crosses them all (every sigma point in one compiled call,
-``parallel_kernels.propagate_points``, each with its own parameters; process noise is added
-before the propagation so that the predicted samples carry it). The update uses *every*
-accelerometer sample of the cycle: the stacked, whitened measurement (4 k values) is
-projected on the span of the sigma points' predicted samples (an orthonormal basis Q from
-one QR, cost linear in k). For the unscented transform's statistical linearisation this is
-exactly the stacked update (the rest of the measurement space carries noise only), done by
-filterpy's update on N values. The residual outside the span is what no state explains: its
-mean square estimates the sensor noise per channel (R adapts), and it enters the
-log-likelihood of the innovations (``log_likelihood``).
+Cycle: about every ``update_every_samples`` samples one predict crosses them all (every
+sigma point in one compiled call, ``parallel_kernels.propagate_points``, process noise added
+before). The update uses *every* sample of the cycle, the stacked whitened measurement
+projected on the span of the points' predicted samples (``estimator_update.project_on_span``:
+exactly the stacked update for the unscented linearisation, by filterpy's update on N
+values). The residual outside the span, which no state explains, estimates the sensor noise
+(R adapts) and enters the innovations' log-likelihood (``log_likelihood``).
 
-Derived virtual sensors (``twin.estimator_outputs``) are the unscented transform of the
-model's outputs through the posterior at every update. Safety (``twin.estimator_safety``,
-``twin.estimator_health``): unusable samples are skipped per sample and channel; an update
-whose NIS ratio exceeds a gate is undone; a windowed NIS ratio monitors consistency; repeated
-rejections or a windowed ratio far off re-inflate the covariance (``recovering``); recoveries
-back to back restart the filter from its prior (``restart_after_recoveries``).
+Derived virtual sensors (``twin.estimator_outputs``): the unscented transform of the model's
+outputs through the posterior. Safety (``twin.estimator_safety``, ``estimator_health``):
+unusable samples are skipped per sample and channel; an update whose NIS ratio exceeds a gate
+is undone; a windowed NIS ratio monitors consistency; repeated rejections or a windowed ratio
+far off re-inflate the covariance (``recovering``); recoveries back to back restart the
+filter from its prior (``restart_after_recoveries``).
 """
 
 from __future__ import annotations
@@ -84,9 +80,8 @@ LN_MIN, LN_MAX = -10.0, 4.0
 hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
 PUBLISHED_LN_MAX = LN_MAX + 3.0  # in the published clearance (11 mm): unphysical, finite
 PARAMETER_LN_BOUND = 1.5
-"""Bound of ln(value / nominal) seen by the model (a factor 0.22-4.5): a sigma point in the
-tail must not hand the stepper a bearing or support so far off that its contact cuts take
-thousands of steps a segment."""
+"""Bound of ln(value / nominal) seen by the model (a factor 0.22-4.5): a point in the tail must
+not hand the stepper a bearing or support whose contact cuts take thousands of steps."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
@@ -172,6 +167,7 @@ class VirtualSensor:
         self.monitor = NisMonitor(tu.nis_window_updates)
         self.whiteness = ResidualWhiteness(tu.nis_window_updates)
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
+        self._cap_noise = True  # while starting (see EstimatorTuning.startup_noise_std_cap)
         self.log_likelihood = 0.0
         self._rejected_in_a_row = 0
         self._recovering_left = 0
@@ -260,10 +256,13 @@ class VirtualSensor:
         self.streak.add(self.counters.updates)
 
     def _restart(self, seg: np.ndarray) -> None:
-        """Start again from the prior, settled under ``seg``'s inputs (likelihood kept)."""
-        keep, c = (self.last_estimate, self.log_likelihood), self.tuning.clearance_prior_m
+        """Start again from the prior, settled under ``seg``'s inputs, keeping the likelihood
+        and the noise learnt (then uncapped: a misfit that outlived a start is no start's)."""
+        keep = (self.last_estimate, self.log_likelihood, self.noise_var)
+        c = self.tuning.clearance_prior_m
         self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
-        self.last_estimate, self.log_likelihood = keep
+        self.last_estimate, self.log_likelihood, self.noise_var = keep
+        self._cap_noise = False
         self._presettle(seg)
         self.settling.start()
         self.counters.restarts += 1
@@ -319,7 +318,8 @@ class VirtualSensor:
         if not self._recovering_left and tu.noise_adapt_rate > 0.0:
             # the residual outside the span is noise unless the model has lost the plant
             # at start much of the misfit is the state's, not the sensor's: capped
-            cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2 if self._starting else 0.0
+            capped = self._starting and self._cap_noise
+            cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2 if capped else 0.0
             adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m, tu.noise_adapt_rate,
                                  tu.noise_floor_m_per_s2 ** 2, cap * cap or np.inf)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
