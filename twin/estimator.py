@@ -319,9 +319,9 @@ class VirtualSensor:
             # the residual outside the span is noise unless the model has lost the plant
             # at start much of the misfit is the state's, not the sensor's: capped
             capped = self._starting and self._cap_noise
-            cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2 if capped else 0.0
+            cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2 if capped else np.inf
             adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m, tu.noise_adapt_rate,
-                                 tu.noise_floor_m_per_s2 ** 2, cap * cap or np.inf)
+                                 tu.noise_floor_m_per_s2 ** 2, cap * cap)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape)
         sane = physical(ukf.x, ukf.P, self.scale, self._state_bound)

@@ -120,9 +120,12 @@ def scaled_constants(P: np.ndarray, sigmas: np.ndarray, factor_columns: np.ndarr
     for n in range(sigmas.shape[0]):
         for c in range(P.size):
             ps[n, c] = P[c]
+        last, f = -1, 1.0
         for r in range(factor_columns.shape[0]):
             i, col = factor_columns[r, 0], factor_columns[r, 1]
-            ps[n, col] *= math.exp(min(max(sigmas[n, i], -ln_bound), ln_bound))
+            if i != last:  # a state's columns are adjacent rows (the support's k_x and k_y)
+                last, f = i, math.exp(min(max(sigmas[n, i], -ln_bound), ln_bound))
+            ps[n, col] *= f
     return ps
 
 

@@ -148,14 +148,15 @@ class EstimatorTuning:
     noise_floor_m_per_s2: float = 0.02
     """Lower bound of the estimated noise std (the model's own discretisation error)."""
     startup_noise_std_cap: float = 8.0
-    """While starting (``startup_s`` after a reset or a restart) the estimated noise std
-    rises to at most this factor times ``accel_noise_std_m_per_s2`` (1.6 m/s^2 by default);
-    it adapts freely afterwards. At start much of the misfit is the state's: with an STE
-    1.25 times the nominal and the twin equal to the plant, learning it all as noise drove
-    the std from 0.2 to 7.5 m/s^2 within 0.3 s, and the filter, deaf, lost the plant
-    (clearance coverage 83 %, three recoveries and a restart); capped, coverage 100 % from
-    0.45 s. A cap of 2-4 was too tight where the misfit stays (tooth rattle at 6000 rpm:
-    the mean went 3 mm off within 0.2 s; under 1 mm with 8, as uncapped)."""
+    """While starting (``startup_s`` after a reset; not after a restart, which keeps the
+    noise it learnt) the estimated noise std rises to at most this factor times
+    ``accel_noise_std_m_per_s2`` (1.6 m/s^2 by default); it adapts freely afterwards. At
+    start much of the misfit is the state's: with an STE 1.25 times the nominal and the twin
+    equal to the plant, learning it all as noise drove the std from 0.2 to 7.5 m/s^2 within
+    0.3 s, and the filter, deaf, lost the plant (clearance coverage 83 %, three recoveries
+    and a restart); capped, coverage 100 % from 0.45 s. A cap of 2-4 was too tight where the
+    misfit stays (tooth rattle at 6000 rpm: the mean went 3 mm off within 0.2 s; under 1 mm
+    with 8, as uncapped)."""
     process_accel_std_m_per_s2: float = 0.01
     """Unmodelled force per unit mass on each coordinate at ``process_reference_rpm``, as white
     noise over one cycle (injected at the cycle's start, so the samples see it)."""
