@@ -106,7 +106,8 @@ def speed_scenarios(duration_s: float = 4.0) -> list[Scenario]:
     """Plant == model over the speed range, run-ups, load steps and light load."""
     p = song2025()
     out = [Scenario(f"c=17um {rpm:g}rpm", 17e-6, Drive.from_params(p, speed_rpm=rpm),
-                    duration_s) for rpm in (300.0, 1000.0, 3500.0, 6000.0)]
+                    duration_s)
+           for rpm in (300.0, 1000.0, 3500.0, 4000.0, 4500.0, 5000.0, 6000.0)]
     out.append(Scenario("c=8um 6000rpm", 8e-6, Drive.from_params(p, speed_rpm=6000.0),
                         duration_s))
     out.append(Scenario("c=17um run-up 300-6000", 17e-6, Drive.from_params(
@@ -213,6 +214,13 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
         "centre_distance_mean_std_um": float(np.mean(l_std)) * 1e6,
         "centre_distance_2sigma_coverage": float(np.mean(np.abs(l_err) <= 2 * l_std)),
         "health_after_2s": {h: health[i2:].count(h) for h in sorted(set(health[i2:]))},
+        # honesty: estimates after t_score that read ok while more than 2 sigma off
+        "ok_but_off": float(np.mean([
+            h == "ok" and (abs(r[3] - c_true) > 2 * r[4] or abs(
+                r[1] - truth[r[0]].center_distance_m) > 2 * r[2])
+            for r, h in zip(rows, health, strict=True)
+            if r[0] in truth and r[0] * 1e-9 >= t_score])
+            or [0.0]),
         "nis_final": float(rows[-1][6]),
         "noise_std": float(est.last_estimate.accel_noise_std_m_per_s2 or 0.0),
         # factors on the nominal values with relative stds; the sensor turns in degrees
@@ -339,7 +347,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['centre_distance_mean_std_um']:.3f} cov2s "
               f"{r['centre_distance_2sigma_coverage']:.2f} | nis {r['nis_final']:.1f} "
               f"R {r['noise_std']:.3f} "
-              f"{r['health_after_2s']} rej {r['rejected']}/{r['updates']} | "
+              f"{r['health_after_2s']} ok-but-off {r['ok_but_off']:.0%} "
+              f"rej {r['rejected']}/{r['updates']} | "
               f"RT x{r['realtime_factor']:.2f} (predict {r['predict_share']:.0%}, "
               f"{r['cycle_ms']:.2f} ms/cycle) | "
               + " ".join(f"{k.removeprefix('sensor_')[:7]} {v:.2f}+-{s:.2f} deg"

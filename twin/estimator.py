@@ -68,6 +68,7 @@ from .parallel_kernels import blas_on_one_thread, propagate_points  # the points
 from .params import SystemParams
 from .signals import Estimate
 from .simulation import static_equilibrium
+from .step_control import SigmaStepControl
 from .tracking import TrackerOutput, settling_segments, twin_state_from
 
 __all__ = ["VirtualSensor", "EstimatorTuning", "FilterCounters", "Health", "BatchedUKF",
@@ -169,12 +170,13 @@ class VirtualSensor:
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
         self._cap_noise = True  # while starting (see EstimatorTuning.startup_noise_std_cap)
         self.log_likelihood = 0.0
-        self._rejected_in_a_row = 0
-        self._recovering_left = 0
+        self._rejected_in_a_row = self._recovering_left = 0
         self.streak = RecoveryStreak(2 * tu.recovery_updates)
         self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
-        self._count = 0
-        self._cycles = 0
+        self._count = self._cycles = 0
+        self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
+            tu.sigma_max_step_s, tu.sigma_refine_shift_m * (tu.reference_max_step_s > 0.0),
+            tu.sigma_refine_hold_cycles)
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
@@ -195,18 +197,18 @@ class VirtualSensor:
         accelerations at every sample for the update (``_pred_acc``)."""
         m, tu = self.model, self.tuning
         ys = np.ascontiguousarray(sigmas[:, :N_STATE] * self.scale)
-        ps = self.constants_of(sigmas)
-        cl = self.clearances_of(sigmas[:, I_THETA])
         mean = self.ukf.x[None, :]
-        # the reference starts from the prior mean: close to every point
         self._y_ref = np.ascontiguousarray(mean[0, :N_STATE] * self.scale)
-        p_ref = self.constants_of(mean)[0]
-        c_ref = float(self.clearances_of(mean[:, I_THETA])[0])
         self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
-        if not propagate_points(ys, ps, cl, segs, m.comp_p, m.comp_g, tu.sigma_max_step_s,
-                                self._y_ref, p_ref, c_ref, tu.reference_max_step_s, acc,
-                                self._spread_bound) and tu.reference_max_step_s > 0.0:
-            self.counters.reference_skips += 1
+        step, shift = self.steps.step_s, np.zeros(N_STATE)  # the step: twin.step_control
+        applied = propagate_points(  # the reference from the prior mean, close to every point
+            ys, self.constants_of(sigmas), self.clearances_of(sigmas[:, I_THETA]), segs,
+            m.comp_p, m.comp_g, step, self._y_ref, self.constants_of(mean)[0],
+            float(self.clearances_of(mean[:, I_THETA])[0]), tu.reference_max_step_s, acc,
+            self._spread_bound, shift)
+        self.counters.reference_skips += not applied and tu.reference_max_step_s > 0.0
+        self.counters.fine_step_cycles += step < tu.sigma_max_step_s
+        self.steps.observe(shift, applied)
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
@@ -249,8 +251,7 @@ class VirtualSensor:
         tu, ukf = self.tuning, self.ukf
         ukf.P = reinflated(ukf.P, tu.recovery_inflation, I_THETA,
                            self.prior_std()[I_THETA:] ** 2)
-        self._recovering_left = tu.recovery_updates
-        self._rejected_in_a_row = 0
+        self._recovering_left, self._rejected_in_a_row = tu.recovery_updates, 0
         self.monitor.clear()
         self.counters.recoveries += 1
         self.streak.add(self.counters.updates)
@@ -299,8 +300,7 @@ class VirtualSensor:
         ok = usable_samples(block, tu.accel_limit_m_per_s2)
         cnt.dead_channel_samples += int(np.sum(~ok[-1]))
         mask = ok.ravel()
-        m = int(mask.sum())
-        if m == 0:
+        if (m := int(mask.sum())) == 0:
             return
         sig = np.sqrt(self.noise_var)
         n_pts = self._pred_acc.shape[0]

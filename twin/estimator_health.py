@@ -116,6 +116,8 @@ class FilterCounters:
     """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
     reference_skips: int = 0
     """Predictions without the reference's correction (its shift out of bounds)."""
+    fine_step_cycles: int = 0
+    """Predictions on the halved sigma-point step (``twin.step_control``)."""
     predict_wall_s: float = 0.0
     update_wall_s: float = 0.0
 

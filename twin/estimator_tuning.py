@@ -81,14 +81,26 @@ class EstimatorTuning:
     common discretisation error is removed by the reference (``reference_max_step_s``); what
     the coarse step leaves is in the differences between points, the sensitivities. 100 us
     against 50 us (bench/bench_estimator.py --mismatch, 3500 rpm): the same clearance within
-    0.05 um and the same coverage, at 0.7x the cost of the points."""
-    reference_max_step_s: float = 10e-6
+    0.05 um and the same coverage, at 0.7x the cost of the points. Halved where the
+    reference's shift asks for it (``sigma_refine_shift_m``) and while starting."""
+    sigma_refine_shift_m: float = 0.6e-6
+    """Halve the points' step while the reference's shift over a cycle at ``sigma_max_step_s``
+    exceeds this (``twin.step_control``; 0: never). At 100 us the shift stays below 0.4 um
+    from 300 to 3500 rpm and is 1.0-1.4 um at 4500 rpm, where the halved step is needed."""
+    sigma_refine_hold_cycles: int = 50
+    """Calm cycles on the halved step before the full one is tried again (doubling, up to
+    64-fold, each time the try fails at once)."""
+    reference_max_step_s: float = 1e-4 / 12
     """Finer step of a reference trajectory from the prior mean (defect correction of the
     states and of every sample's accelerations); 0 disables it. Its own error is in every
     point's accelerations: with a 33 mm bore and the plant equal to the model, 12.5 us left
     a coloured residual (lag-1 autocorrelation 0.40, health ``degraded`` throughout and
-    ``twin calibrate``'s check failing on a right fit); 10 us 0.09, 8.3 us 0.05, 5 us 0.03
-    (nominal bore: 0.065 at 12.5 us, 0.031 at 10 us), for a quarter more of its cost."""
+    ``twin calibrate``'s check failing on a right fit); 10 us 0.09-0.16. Since the stepper
+    predicts switches to second order (its error now smooth and fourth order, against a
+    plant that is itself five times more exact), 10 us gives 0.22-0.25 there, 9.1 us 0.23,
+    8.3 us (twelve steps a sample) 0.12 and 7.7 us 0.09
+    (tests/unit/twin/test_estimator.py). 8.3 against 10 us costs 2-3 % of a cycle's
+    propagation on two threads (the reference runs beside the points)."""
     position_scale_m: float = 1e-6
     velocity_scale_m_per_s: float = 1e-3
     clearance_prior_m: float = 10e-6
@@ -248,6 +260,9 @@ class EstimatorTuning:
         _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)
         _check("sigma_max_step_s", self.sigma_max_step_s, 1e-8, 1e-4, hi_open=False)
         _check("reference_max_step_s", self.reference_max_step_s, 0.0, 1e-4, False, False)
+        _check("sigma_refine_shift_m", self.sigma_refine_shift_m, 0.0, 1e-3, lo_open=False)
+        if not 1 <= self.sigma_refine_hold_cycles <= 100000:
+            raise ParameterError("sigma_refine_hold_cycles is out of range: allowed [1, 100000]")
         _check("presettle_s", self.presettle_s, 0.0, 100.0, lo_open=False)
         _check("restart_settle_s", self.restart_settle_s, 0.0, 100.0, lo_open=False)
         _check("startup_s", self.startup_s, 0.0, 100.0, lo_open=False)

@@ -5,10 +5,16 @@ is crossed in steps no longer than ``max_step_s``. The mesh stiffness jumps when
 pair enters or leaves contact, thousands of times a second, and the mesh force changes its
 law whenever the teeth separate into the backlash or touch again; a plain fixed step loses its
 order there (the error then grows linearly with the step). So the stepper predicts, from the
-contact phases, the flank penetrations and their rates (reported by the first stage), the
-instant the contact changes, cuts the step there, and holds the pairs and the flank fixed
-inside each step (evaluated at the step's midpoint): the right-hand side is smooth within
-every step and RK4 keeps its order.
+contact phases, the flank penetrations, their rates (reported by the first stage) and their
+accelerations (``rhs_kernels.contact_accelerations``), the instant the contact changes, cuts
+the step there, and holds the pairs and the flank fixed inside each step (evaluated at the
+step's midpoint): the right-hand side is smooth within every step and RK4 keeps its order.
+
+The prediction is second order: in a settled mesh vibration the phases accelerate at
+1e3-1e4 rad/s^2, and a linear prediction missed each switch by half that times the step
+squared. Integrating the wrong stiffness over every miss left the whole stepper second
+order (sampled accelerations at 4500 rpm: 0.17 m/s^2 RMS off at 10 us, 0.054 at 5 us; now
+0.025 and 0.0037, tests/unit/twin/test_integrate.py).
 """
 
 from __future__ import annotations
@@ -48,7 +54,7 @@ from .layout import (
     ZP,
 )
 from .model import rhs
-from .rhs_kernels import AUTO_FLANK, contact_set
+from .rhs_kernels import AUTO_FLANK, contact_accelerations, contact_set, segment_inputs
 
 MAX_CUTS_PER_STEP = 16
 """Most steps per ``max_step`` of a segment that event cutting may take (a tooth-pair switch
@@ -81,6 +87,21 @@ def _time_to_zero(p: float, rate: float, min_dt: float) -> float:
         if dt >= min_dt:
             return dt
     return 1e300
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _second_order(dt: float, rate: float, accel: float, h: float) -> float:
+    """A linear prediction ``dt`` of a crossing corrected for the rate's own rate ``accel``
+    (one Newton step on v + rate t + accel t^2 / 2: an error of order dt^3 instead of
+    dt^2). Left linear where it is beyond the step anyway, or where the rate turns before
+    it (then the crossing may not come at all, and the linear cut is the cautious one)."""
+    if dt > 2.0 * h:
+        return dt
+    d = rate + accel * dt
+    if d * rate <= 0.0:
+        return dt
+    dt2 = dt - 0.5 * accel * dt * dt / d
+    return dt2 if dt2 > 0.0 else dt
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -161,14 +182,25 @@ def _advance(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
             rhs(tau, y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, k1, aux)
         v_in, v_out, r_in, r_out = aux[A_VIN], aux[A_VOUT], aux[A_RIN], aux[A_ROUT]
         p_d, r_d, p_b, r_b = aux[A_PD], aux[A_PDR], aux[A_PB], aux[A_PBR]
+        q_in = q_out = q_d = q_b = 0.0
         if n_steps < max_cut_steps:
-            h = min(h, _time_to_crossing(v_in, r_in, pitch, min_dt),
-                    _time_to_crossing(v_out, r_out, pitch, min_dt),
-                    _time_to_zero(p_d, r_d, min_dt), _time_to_zero(p_b, r_b, min_dt))
+            dt_in = _time_to_crossing(v_in, r_in, pitch, min_dt)
+            dt_out = _time_to_crossing(v_out, r_out, pitch, min_dt)
+            dt_d = _time_to_zero(p_d, r_d, min_dt)
+            dt_b = _time_to_zero(p_b, r_b, min_dt)
+            if min(dt_in, dt_out, dt_d, dt_b) <= 2.0 * h:
+                # a switch near: its instant to second order (most steps have none)
+                phi, w, wdot, _, _ = segment_inputs(tau, seg)
+                q_in, q_out, q_d, q_b = contact_accelerations(y, k1, phi, w, wdot, P)
+                h = min(h, _second_order(dt_in, r_in, q_in, h),
+                        _second_order(dt_out, r_out, q_out, h),
+                        _second_order(dt_d, r_d, q_d, h), _second_order(dt_b, r_b, q_b, h))
             h = max(h, min(min_dt, h_total - tau))  # never a step that makes no progress
         # the tooth pairs and the flank that hold over this step, from its midpoint
-        j_lo, j_hi = contact_set(v_in + 0.5 * h * r_in, v_out + 0.5 * h * r_out, P[ZP])
-        flank = _flank_at(p_d + 0.5 * h * r_d, p_b + 0.5 * h * r_b)
+        hm = 0.5 * h
+        j_lo, j_hi = contact_set(v_in + hm * (r_in + 0.5 * hm * q_in),
+                                 v_out + hm * (r_out + 0.5 * hm * q_out), P[ZP])
+        flank = _flank_at(p_d + hm * (r_d + 0.5 * hm * q_d), p_b + hm * (r_b + 0.5 * hm * q_b))
         if (j_lo != int(aux[A_JLO]) or j_hi - j_lo + 1 != int(aux[A_NPAIRS])
                 or flank != int(aux[A_FLANK])):
             # only right at a switching instant: redo the first stage on the step's contact

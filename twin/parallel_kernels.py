@@ -202,7 +202,8 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
                      comp_p: np.ndarray, comp_g: np.ndarray, max_step: float,
                      y_ref: np.ndarray, P_ref: np.ndarray, clearance_ref: float,
                      ref_step: float, acc: np.ndarray,
-                     max_shift: np.ndarray | None = None) -> bool:
+                     max_shift: np.ndarray | None = None,
+                     shift_out: np.ndarray | None = None) -> bool:
     """``twin.estimator_kernels.propagate_points`` on ``threads()`` threads (see there for the
     arguments): the N rows of ``ys`` advanced in place, ``acc`` (N, k, 4) filled.
 
@@ -211,7 +212,8 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
     the coarse and fine trajectories are neighbours, and where the vibration is chaotic
     (tooth rattle at 6000 rpm: shifts of 100-260 um a cycle, against at most 1.6 um from 300
     to 3500 rpm) the shift is no discretisation error and, added to every point cycle after
-    cycle, threw the mean out by metres.
+    cycle, threw the mean out by metres. ``shift_out`` (N_STATE), if given, receives the shift
+    (zeros without a reference): the coarse step's error estimate (``twin.step_control``).
     """
     args = (ys, Ps, clearances, segs, comp_p, comp_g, max_step, y_ref, P_ref, clearance_ref,
             ref_step, acc)
@@ -237,6 +239,8 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
         call.finished.wait()
         if call.error is not None:
             raise call.error
+    if shift_out is not None:
+        shift_out[:] = d_end
     applied = with_ref and shift_within(d_end, max_shift)
     if applied:
         apply_correction(ys, acc, d_acc, d_end)

@@ -25,6 +25,7 @@ from .layout import (
     BCOS,
     BSIN,
     CAGE,
+    CLASSIC,
     CXG,
     CXP,
     CYG,
@@ -47,6 +48,7 @@ from .layout import (
     IRBG,
     IRBP,
     KB,
+    KIND,
     KXG,
     KXPL,
     KYG,
@@ -221,6 +223,58 @@ def mesh_geometry_dynamic(y: np.ndarray, phi: float, w: float, e: float, P: np.n
     rate_in = udot - ldot / (rbp * s_al) if s_al > 0.0 else udot
     return (l, beta, alpha, l * s_al, b_t, delta, big_u, ddx_p, ddy_p, ddx_g, ddy_g,
             -dbt * c_be, -dbt * s_be, dbt * c_be, dbt * s_be, rate_in, udot)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def contact_accelerations(y: np.ndarray, dy: np.ndarray, phi: float, w: float, wdot: float,
+                          P: np.ndarray) -> tuple[float, float, float, float]:
+    """Second time derivatives of the contact phases and flank penetrations (the rates of
+    the rates ``mesh_geometry_*`` report), from the state and its rate ``dy``.
+
+    They let the stepper predict a switching instant to second order: linearly, its error
+    is half the phase's acceleration times the step squared, and over that miss the
+    step integrates the wrong mesh stiffness; a velocity error of order h^2 at every switch
+    made the whole stepper second order only. Kept: the speed's rate, the mesh coordinate's
+    acceleration (the mesh vibration), the static transmission error's (z_p omega)^2 e and
+    the centre line's stretch and turn (polar accelerations of the relative centre
+    position). Neglected: terms in the square of the centre line's stretch rate (a few
+    micrometres per second squared against 1e3-1e4 rad/s^2) and the speed's rate in e''.
+    Returns (phase_in'', phase_out'', drive penetration'', back penetration'').
+    """
+    zp = P[ZP]
+    e_dd = -P[EA] * (zp * w) ** 2 * math.sin(zp * phi)
+    s_dd = dy[9]
+    ax = dy[7] - dy[5]
+    ay = dy[8] - dy[6]
+    if P[KIND] == CLASSIC:
+        alpha0 = P[ALPHA0]
+        d_dd = -ax * math.sin(alpha0) - ay * math.cos(alpha0) - e_dd + s_dd
+        return wdot, wdot, d_dd, -d_dd
+    big_x = P[L0] + y[2] - y[0]
+    big_y = y[3] - y[1]
+    l = math.sqrt(big_x * big_x + big_y * big_y)
+    inv_l = 1.0 / l
+    c_be, s_be = big_x * inv_l, big_y * inv_l
+    vx, vy = y[7] - y[5], y[8] - y[6]
+    ldot = c_be * vx + s_be * vy
+    betadot = (c_be * vy - s_be * vx) * inv_l
+    l_dd = c_be * ax + s_be * ay + l * betadot * betadot
+    beta_dd = (c_be * ay - s_be * ax - 2.0 * ldot * betadot) * inv_l
+    rsum = P[RBP] + P[RBG]
+    c_al = min(rsum * inv_l, 1.0)
+    s_al = math.sqrt(1.0 - c_al * c_al)
+    if s_al <= 0.0:
+        return wdot, wdot, 0.0, 0.0
+    dal_dl = inv_l * c_al / s_al
+    u_dd = wdot + P[ACOEF] * s_dd + dal_dl * l_dd - beta_dd
+    if P[DFORM] == FORM_MID_BACKLASH:
+        d_dd = s_dd - rsum * beta_dd - e_dd
+    else:
+        sg = s_al * c_be - c_al * s_be
+        cg = c_al * c_be + s_al * s_be
+        d_dd = -ax * sg - ay * cg - e_dd + s_dd
+    b_dd = rsum * (s_al / c_al) ** 2 * dal_dl * l_dd
+    return u_dd - l_dd / (P[RBP] * s_al), u_dd, d_dd - b_dd, -(d_dd + b_dd)
 
 
 MAX_PAIRS_IN_CONTACT = 4

@@ -162,3 +162,65 @@ def test_points_reuse_a_segments_end_as_the_next_first_stage_to_rounding(model, 
     assert np.abs(acc - fresh_acc).max() <= 1e-9 * np.abs(fresh_acc).max()
     for j in range(N_STATE):
         assert np.abs(ys[:, j] - fresh_y[:, j]).max() <= 1e-9 * np.abs(fresh_y[:, j]).max()
+
+
+def _accelerations(model, y0, segs, h):
+    y = y0.copy()
+    n = segs.shape[0]
+    acc = np.empty((n, 4))
+    run_segments(y, segs, model.P, model.comp_p, model.comp_g, model.clearance_m, h,
+                 np.empty((n, N_AUX)), np.empty((n, N_STATE)), acc)
+    return acc
+
+
+@pytest.mark.parametrize("rpm, min_ratio", [(3500.0, 10.0), (4500.0, 5.0)])
+def test_switching_instants_are_predicted_to_second_order_in_a_settled_vibration(
+        model, rpm, min_ratio):
+    """Settled mesh vibration (the mesh mode near 2.55 kHz, excited at twice the mesh
+    frequency): the contact phases accelerate at 1e3-1e4 rad/s^2, so a linear prediction of a
+    switching instant misses it by half that times the step squared, and the wrong stiffness
+    over the miss made the sampled accelerations converge at second order only (halving
+    10 -> 5 us: 5.3x at 3500 rpm, 3.1x at 4500). With the phases' accelerations the cut is
+    third order or better."""
+    drive = Drive.from_params(P0, rpm)
+    y0 = static_equilibrium(model, drive.input_torque_mean_Nm, drive.load_torque_mean_Nm)
+    settle, phi = segment_table(drive, 0.0, 1000, 1e-4, 0.0)
+    y_set = y0.copy()
+    n = settle.shape[0]
+    run_segments(y_set, settle, model.P, model.comp_p, model.comp_g, model.clearance_m, 5e-6,
+                 np.empty((n, N_AUX)), np.empty((n, N_STATE)), np.empty((n, 4)))
+    segs, _ = segment_table(drive, 0.1, 200, 1e-4, phi)
+    ref = _accelerations(model, y_set, segs, 0.625e-6)
+    err = [np.sqrt(np.mean((_accelerations(model, y_set, segs, h) - ref) ** 2))
+           for h in (10e-6, 5e-6)]
+    assert err[1] < 0.01  # m/s^2: far below any accelerometer's noise
+    assert err[0] / err[1] > min_ratio, err
+
+
+def test_contact_accelerations_are_the_rates_of_the_reported_rates(model):
+    """Against central differences of ``rhs``'s own phase and penetration rates along the
+    motion (settled at 4500 rpm), with the contact held between the two points."""
+    from twin.model import A_FLANK, A_JLO, A_NPAIRS, A_PBR, A_PDR, A_RIN, A_ROUT
+    from twin.rhs_kernels import contact_accelerations, segment_inputs
+
+    w = 4500.0 * math.pi / 30.0
+    y = static_equilibrium(model, 300.0, 300.0)
+    phi = 0.0
+    checked = 0
+    for k in range(40):
+        seg = model.constant_segment(1e-4, phi0=phi, speed_rad_s=w)
+        if k >= 30:
+            tau, eps = 3e-5, 2e-8
+            dy, aux = model.derivative(tau, y, seg)
+            (_, a_p), (_, a_m) = (model.derivative(tau + s * eps, y + s * eps * dy, seg)
+                                  for s in (1.0, -1.0))
+            if all(a_p[c] == a_m[c] == aux[c] for c in (A_JLO, A_NPAIRS, A_FLANK)):
+                phi_t, w_t, wdot, _, _ = segment_inputs(tau, seg)
+                q = contact_accelerations(y, dy, phi_t, w_t, wdot, model.P)
+                for j, col in enumerate((A_RIN, A_ROUT, A_PDR, A_PBR)):
+                    fd = (a_p[col] - a_m[col]) / (2 * eps)
+                    assert q[j] == pytest.approx(fd, rel=2e-3), (j, q[j], fd)
+                checked += 1
+        advance_segment(y, seg, model.P, model.comp_p, model.comp_g, model.clearance_m, 5e-6)
+        phi += w * 1e-4
+    assert checked >= 6

@@ -1,0 +1,92 @@
+"""The sigma points' RK4 step, chosen cycle by cycle from the reference's own error estimate.
+
+Every cycle the reference trajectory (``twin.parallel_kernels.propagate_points``) is run at
+the points' coarse step and at a fine one; their difference at the cycle's end, the shift, is
+the coarse step's discretisation error there. Its correction removes that error from the
+mean, but not from the differences between the points (the sensitivities the update uses).
+Where the shift is large the coarse step's sensitivities are wrong too: at 4500 rpm
+(song2025, the mesh mode near 2.55 kHz driven at twice the mesh frequency) a 100 us step
+shifts the reference by 1.0-1.4 um a cycle and the filter ended 9 um off, health
+``degraded``; at 50 us the shift is 0.02 um and the filter tracks (clearance 16.9 +- 0.15 um
+of 17, centre distance 0.09 um RMS). From 300 to 3500 rpm the coarse shift stays below
+0.4 um. Halving the step costs about 1.4 times the points' work, so it is taken only where
+the shift asks for it.
+
+Policy (a hysteresis with back-off):
+
+- start on the fine step: a filter's first cycles, with its prior far wider than the
+  unscented linearisation holds, are where wrong sensitivities do lasting harm (at 4500 rpm
+  one first cycle at 100 us, every later one at 50 us, ended with the clearance covered 44 %
+  of the time and health ``ok`` a third of it; the first 3 or more at 50 us: 100 % and
+  ``ok`` throughout);
+- coarse, shift above ``refine_shift_m`` while the correction applies: halve the step;
+- fine, shift below a tenth of that for ``hold_cycles`` cycles in a row: try the coarse step
+  again. A try refined again at once doubles the hold (up to 64 times), so that a regime that
+  needs the fine step pays for a rare trial only; a try that lasts resets it;
+- a shift beyond the correction's bound (tooth rattle, the vibration not predictable at any
+  step: ``EstimatorTuning.coordinate_bound``) returns to the coarse step, where a finer one
+  gains nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MAX_HOLD_FACTOR = 64
+"""Largest back-off of the hold on the fine step, in multiples of ``hold_cycles``."""
+
+
+class SigmaStepControl:
+    """The points' step for the next cycle, from each cycle's reference shift.
+
+    Parameters
+    ----------
+    coarse_s : float
+        The step where the coarse step's error is small (``sigma_max_step_s``).
+    refine_shift_m : float
+        Largest position shift of the reference over a cycle at the coarse step, m; 0 keeps
+        the coarse step always.
+    hold_cycles : int
+        Calm cycles on the fine step before the coarse step is tried again.
+    start_cycles : int
+        Calm cycles on the fine step at the start before the first try (3 were enough at
+        4500 rpm; the start must stay cheap, since a twin that fell behind restarts its
+        filter).
+    """
+
+    def __init__(self, coarse_s: float, refine_shift_m: float, hold_cycles: int,
+                 start_cycles: int = 5) -> None:
+        self.coarse_s, self.refine_shift_m = coarse_s, refine_shift_m
+        self.base_hold = max(1, int(hold_cycles))
+        self.fine = refine_shift_m > 0.0  # start on the fine step (see the module)
+        self.hold = max(1, int(start_cycles))  # calm cycles before the first coarse try
+        self._calm = 0
+        self._trial = False  # on the coarse step, freshly back from the fine one
+        self._trial_cycles = 0
+
+    @property
+    def step_s(self) -> float:
+        return 0.5 * self.coarse_s if self.fine else self.coarse_s
+
+    def observe(self, shift: np.ndarray, applied: bool) -> None:
+        """Note one cycle: the reference's fine-minus-coarse shift (state, SI; positions first)
+        and whether its correction was applied (the shift within its bound)."""
+        if self.refine_shift_m <= 0.0:
+            return
+        size = float(np.max(np.abs(shift[:4])))
+        if not applied:
+            self.fine, self._calm, self._trial = False, 0, False
+            return
+        if not self.fine:
+            if size > self.refine_shift_m:
+                if self._trial and self._trial_cycles <= 1:
+                    self.hold = min(2 * self.hold, MAX_HOLD_FACTOR * self.base_hold)
+                self.fine, self._calm, self._trial = True, 0, False
+            elif self._trial:
+                self._trial_cycles += 1
+                if self._trial_cycles > self.base_hold:
+                    self._trial, self.hold = False, self.base_hold
+            return
+        self._calm = self._calm + 1 if size < 0.1 * self.refine_shift_m else 0
+        if self._calm >= self.hold:
+            self.fine, self._calm, self._trial, self._trial_cycles = False, 0, True, 0
