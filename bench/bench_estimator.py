@@ -219,8 +219,7 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
             h == "ok" and (abs(r[3] - c_true) > 2 * r[4] or abs(
                 r[1] - truth[r[0]].center_distance_m) > 2 * r[2])
             for r, h in zip(rows, health, strict=True)
-            if r[0] in truth and r[0] * 1e-9 >= t_score])
-            or [0.0]),
+            if r[0] in truth and r[0] * 1e-9 >= t_score] or [0.0])),
         "nis_final": float(rows[-1][6]),
         "noise_std": float(est.last_estimate.accel_noise_std_m_per_s2 or 0.0),
         # factors on the nominal values with relative stds; the sensor turns in degrees

@@ -160,8 +160,7 @@ class VirtualSensor:
         y = self._y0 if y0 is None else np.asarray(y0, dtype=np.float64)
         x = np.zeros(self.dim_x)
         x[:N_STATE] = y / self.scale
-        self.ukf.x = x
-        self.ukf.P = self.initial_covariance()
+        self.ukf.x, self.ukf.P = x, self.initial_covariance()
         self.ukf.x_prior, self.ukf.P_prior = x.copy(), self.ukf.P.copy()
         self._y_ref = y.copy()
         tu = self.tuning
@@ -200,7 +199,7 @@ class VirtualSensor:
         mean = self.ukf.x[None, :]
         self._y_ref = np.ascontiguousarray(mean[0, :N_STATE] * self.scale)
         self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
-        step, shift = self.steps.step_s, np.zeros(N_STATE)  # the step: twin.step_control
+        step, shift = self.steps.step_s, np.zeros(N_STATE)
         applied = propagate_points(  # the reference from the prior mean, close to every point
             ys, self.constants_of(sigmas), self.clearances_of(sigmas[:, I_THETA]), segs,
             m.comp_p, m.comp_g, step, self._y_ref, self.constants_of(mean)[0],
@@ -208,7 +207,7 @@ class VirtualSensor:
             self._spread_bound, shift)
         self.counters.reference_skips += not applied and tu.reference_max_step_s > 0.0
         self.counters.fine_step_cycles += step < tu.sigma_max_step_s
-        self.steps.observe(shift, applied)
+        self.steps.observe(shift, applied)  # and the step of the next (twin.step_control)
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
@@ -383,7 +382,8 @@ class VirtualSensor:
         if self._recovering_left > 0 or self.settling.active:
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
-                or self.whiteness.worst() > tu.residual_correlation_degraded):
+                or self.whiteness.worst() > tu.residual_correlation_degraded
+                or self.steps.unresolved):  # the model's prediction unsettled at any step
             return Health.DEGRADED
         i = list(self.parameter_index.values())
         drift = np.abs(self.ukf.x[i]) > tu.parameter_drift_sigmas * self.prior_std()[i]

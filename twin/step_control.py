@@ -26,6 +26,14 @@ Policy (a hysteresis with back-off):
 - a shift beyond the correction's bound (tooth rattle, the vibration not predictable at any
   step: ``EstimatorTuning.coordinate_bound``) returns to the coarse step, where a finer one
   gains nothing.
+
+``unresolved``: a cycle on the fine step whose shift is still above the calm level (a tenth
+of ``refine_shift_m``) means that even the fine step does not settle the prediction; the
+filter's health then reads ``degraded`` for ``UNRESOLVED_CYCLES``. At 4000 rpm, where the
+teeth separate a quarter of the time and the motion is barely predictable (5 and 2.5 us
+plant steps 0.3 m/s^2 apart after 0.05 s, 14 after 0.3 s), the fine shift is 0.14 um
+(median) and the filter, consistent by its NIS, read ``ok`` 1.3 um (7 sigma) off its
+plant's clearance; at 4500 rpm the fine shift is 0.02 um.
 """
 
 from __future__ import annotations
@@ -34,6 +42,10 @@ import numpy as np
 
 MAX_HOLD_FACTOR = 64
 """Largest back-off of the hold on the fine step, in multiples of ``hold_cycles``."""
+UNRESOLVED_CYCLES = 20
+"""Cycles ``unresolved`` stays set after a fine-step cycle that was not calm."""
+CALM_FRACTION = 0.1
+"""A shift below this fraction of ``refine_shift_m`` is calm."""
 
 
 class SigmaStepControl:
@@ -63,10 +75,16 @@ class SigmaStepControl:
         self._calm = 0
         self._trial = False  # on the coarse step, freshly back from the fine one
         self._trial_cycles = 0
+        self._unresolved_left = 0
 
     @property
     def step_s(self) -> float:
         return 0.5 * self.coarse_s if self.fine else self.coarse_s
+
+    @property
+    def unresolved(self) -> bool:
+        """Whether a recent cycle on the fine step was not calm (see the module)."""
+        return self._unresolved_left > 0
 
     def observe(self, shift: np.ndarray, applied: bool) -> None:
         """Note one cycle: the reference's fine-minus-coarse shift (state, SI; positions first)
@@ -74,6 +92,9 @@ class SigmaStepControl:
         if self.refine_shift_m <= 0.0:
             return
         size = float(np.max(np.abs(shift[:4])))
+        calm = size < CALM_FRACTION * self.refine_shift_m
+        self._unresolved_left = (UNRESOLVED_CYCLES if self.fine and applied and not calm
+                                 else max(0, self._unresolved_left - 1))
         if not applied:
             self.fine, self._calm, self._trial = False, 0, False
             return
@@ -87,6 +108,6 @@ class SigmaStepControl:
                 if self._trial_cycles > self.base_hold:
                     self._trial, self.hold = False, self.base_hold
             return
-        self._calm = self._calm + 1 if size < 0.1 * self.refine_shift_m else 0
+        self._calm = self._calm + 1 if calm else 0
         if self._calm >= self.hold:
             self.fine, self._calm, self._trial, self._trial_cycles = False, 0, True, 0

@@ -72,3 +72,19 @@ def test_rattle_returns_to_the_coarse_step_and_zero_threshold_never_refines():
     off = SigmaStepControl(100e-6, 0.0, 3)
     off.observe(_shift(5.0), True)
     assert off.step_s == 100e-6
+
+
+def test_a_fine_step_that_does_not_settle_is_unresolved_for_a_while():
+    from twin.step_control import UNRESOLVED_CYCLES
+
+    c = _settled(SigmaStepControl(100e-6, 0.6e-6, 5))
+    assert not c.unresolved
+    c.observe(_shift(1.0), True)  # refine
+    assert not c.unresolved  # that cycle ran on the coarse step: refining is the answer
+    c.observe(_shift(0.2), True)  # the fine step still moves the prediction by 0.2 um
+    assert c.unresolved and c.step_s == 50e-6
+    for _ in range(UNRESOLVED_CYCLES - 1):
+        c.observe(_shift(0.01), True)
+        assert c.unresolved
+    c.observe(_shift(0.01), True)
+    assert not c.unresolved
