@@ -162,8 +162,7 @@ class VirtualSensor:
         x[:N_STATE] = y / self.scale
         self.ukf.x, self.ukf.P = x, self.initial_covariance()
         self.ukf.x_prior, self.ukf.P_prior = x.copy(), self.ukf.P.copy()
-        self._y_ref = y.copy()
-        tu = self.tuning
+        self._y_ref, tu = y.copy(), self.tuning
         self.monitor = NisMonitor(tu.nis_window_updates)
         self.whiteness = ResidualWhiteness(tu.nis_window_updates)
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
@@ -175,7 +174,8 @@ class VirtualSensor:
         self._count = self._cycles = 0
         self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
             tu.sigma_max_step_s, tu.sigma_refine_shift_m * (tu.reference_max_step_s > 0.0),
-            tu.sigma_refine_hold_cycles)
+            tu.sigma_refine_hold_cycles,
+            round(tu.startup_s / (tu.update_every_samples * self.sample_period_s)))
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
@@ -379,7 +379,7 @@ class VirtualSensor:
 
     def health(self) -> Health:
         tu = self.tuning
-        if self._recovering_left > 0 or self.settling.active:
+        if self._recovering_left > 0 or self.settling.active or self._starting:
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded

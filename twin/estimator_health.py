@@ -32,8 +32,10 @@ class Health(StrEnum):
     """Innovations inconsistent with the filter's own uncertainty, updates rejected, or an
     estimated parameter far outside its prior."""
     RECOVERING = "recovering"
-    """The covariance was re-inflated after a divergence; the estimate is still published,
-    with its (wide) uncertainty."""
+    """The covariance was re-inflated after a divergence, or the filter is still starting
+    (its first ``startup_s`` after a reset, where the tempered updates leave the mean far
+    behind the shrinking uncertainty: a K_b x1.25 plant read 5.9 +- 1.1 um against 17 at
+    0.05 s); the estimate is still published, with its uncertainty."""
 
 
 class NisMonitor:

@@ -6,19 +6,22 @@ the coarse step's discretisation error there. Its correction removes that error 
 mean, but not from the differences between the points (the sensitivities the update uses).
 Where the shift is large the coarse step's sensitivities are wrong too: at 4500 rpm
 (song2025, the mesh mode near 2.55 kHz driven at twice the mesh frequency) a 100 us step
-shifts the reference by 1.0-1.4 um a cycle and the filter ended 9 um off, health
-``degraded``; at 50 us the shift is 0.02 um and the filter tracks (clearance 16.9 +- 0.15 um
-of 17, centre distance 0.09 um RMS). From 300 to 3500 rpm the coarse shift stays below
-0.4 um. Halving the step costs about 1.4 times the points' work, so it is taken only where
-the shift asks for it.
+shifts the reference by 1.0-1.4 um a cycle and the filter ended 7.7 um off, health
+``degraded``; at 50 us the shift is 0.02 um and the filter tracks (clearance 16.94 +- 0.15
+um of 17, centre distance 0.05 um RMS, ``bench/bench_estimator.py --speeds``). From 300 to
+3500 rpm the coarse shift stays below 0.4 um. Halving the step costs about 1.4 times the
+points' work, so it is taken only where the shift asks for it.
 
 Policy (a hysteresis with back-off):
 
-- start on the fine step: a filter's first cycles, with its prior far wider than the
-  unscented linearisation holds, are where wrong sensitivities do lasting harm (at 4500 rpm
-  one first cycle at 100 us, every later one at 50 us, ended with the clearance covered 44 %
-  of the time and health ``ok`` a third of it; the first 3 or more at 50 us: 100 % and
-  ``ok`` throughout);
+- start on the fine step, for the whole start-up (``EstimatorTuning.startup_s``): a filter's
+  first cycles, with its prior far wider than the unscented linearisation holds, are where
+  wrong sensitivities do lasting harm (at 4500 rpm one first cycle at 100 us, every later
+  one at 50 us, ended with the clearance covered 44 % of the time and health ``ok`` a third
+  of it; all at 50 us: 100 % and ``ok`` throughout), and so is a change of step while the
+  start-up's tempered updates run (a K_b x1.25 plant at 3500 rpm, four seeds: fine for the
+  first 5 cycles, then coarse, covered the clearance after 1.25 s 53-100 % of the time;
+  fine for the start-up's 30 cycles, or coarse throughout, 100 %);
 - coarse, shift above ``refine_shift_m`` while the correction applies: halve the step;
 - fine, shift below a tenth of that for ``hold_cycles`` cycles in a row: try the coarse step
   again. A try refined again at once doubles the hold (up to 64 times), so that a regime that
@@ -32,8 +35,8 @@ of ``refine_shift_m``) means that even the fine step does not settle the predict
 filter's health then reads ``degraded`` for ``UNRESOLVED_CYCLES``. At 4000 rpm, where the
 teeth separate a quarter of the time and the motion is barely predictable (5 and 2.5 us
 plant steps 0.3 m/s^2 apart after 0.05 s, 14 after 0.3 s), the fine shift is 0.14 um
-(median) and the filter, consistent by its NIS, read ``ok`` 1.3 um (7 sigma) off its
-plant's clearance; at 4500 rpm the fine shift is 0.02 um.
+(median) and the filter, consistent by its NIS, read ``ok`` 1.1-1.5 um (6-9 sigma) off its
+plant's clearance for 0.35 s; at 4500 rpm the fine shift is 0.02 um.
 """
 
 from __future__ import annotations
@@ -61,13 +64,12 @@ class SigmaStepControl:
     hold_cycles : int
         Calm cycles on the fine step before the coarse step is tried again.
     start_cycles : int
-        Calm cycles on the fine step at the start before the first try (3 were enough at
-        4500 rpm; the start must stay cheap, since a twin that fell behind restarts its
-        filter).
+        Calm cycles on the fine step at the start before the first try: the filter's
+        start-up (see the module).
     """
 
     def __init__(self, coarse_s: float, refine_shift_m: float, hold_cycles: int,
-                 start_cycles: int = 5) -> None:
+                 start_cycles: int = 30) -> None:
         self.coarse_s, self.refine_shift_m = coarse_s, refine_shift_m
         self.base_hold = max(1, int(hold_cycles))
         self.fine = refine_shift_m > 0.0  # start on the fine step (see the module)
