@@ -461,16 +461,19 @@ def test_the_sensors_turns_are_estimated_not_blamed_on_the_clearance(model):
 
 
 def test_a_hot_accelerometer_is_not_ok_when_the_gain_is_not_estimated(model):
-    """Accelerometers 5 % hot with the gain fixed (the default): the filter explains it with a
-    clearance 3.6 um off and a 100-fold noise estimate, so that the NIS ratio stays near 1;
-    the residual's structure gives it away (``ResidualWhiteness``), and health says
-    ``degraded`` instead of ``ok``."""
+    """Accelerometers 5 % hot with the gain fixed (the default): no state explains it. The
+    filter either settles 3-5 um off with a 100-fold noise estimate, its NIS ratio near 1
+    but its residual coloured (``ResidualWhiteness``: ``degraded``), or, since the start-up
+    runs on the halved step throughout, keeps recovering and restarting (21-25 um, with a
+    std of 0.4-7 um). Either way no estimate after the first second reads ``ok``."""
     est, ests, truth = run_plant(model, 17e-6, 3500.0, 1.5,
                                  sensor=SensorModel(gain=(1.05,) * 4))
     late = [x for x in ests if x.t_ns >= 1.0e9]
-    assert abs(late[-1].bearing_clearance_m - 17e-6) > 2 * late[-1].bearing_clearance_std_m
-    assert est.whiteness.worst() > EstimatorTuning().residual_correlation_degraded
     assert all(x.health != "ok" for x in late)
+    assert abs(np.mean([x.bearing_clearance_m for x in late]) - 17e-6) > 2e-6  # it is off
+    # and it knows why: the residual's structure, or the recoveries it needed
+    assert (est.whiteness.worst() > EstimatorTuning().residual_correlation_degraded
+            or est.counters.recoveries > 0)
 
 
 def test_a_twin_with_another_bore_finds_its_plant_white_and_ok():
