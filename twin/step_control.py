@@ -30,23 +30,31 @@ Policy (a hysteresis with back-off):
   step: ``EstimatorTuning.coordinate_bound``) returns to the coarse step, where a finer one
   gains nothing.
 
-``unresolved``: a cycle on the fine step whose shift is still above the calm level (a tenth
-of ``refine_shift_m``) means that even the fine step does not settle the prediction; the
-filter's health then reads ``degraded`` for ``UNRESOLVED_CYCLES``. At 4000 rpm, where the
-teeth separate a quarter of the time and the motion is barely predictable (5 and 2.5 us
-plant steps 0.3 m/s^2 apart after 0.05 s, 14 after 0.3 s), the fine shift is 0.14 um
-(median) and the filter, consistent by its NIS, read ``ok`` 1.1-1.5 um (6-9 sigma) off its
-plant's clearance for 0.35 s; at 4500 rpm the fine shift is 0.02 um.
+``unresolved``: fine-step cycles whose median shift (over the last ``UNRESOLVED_CYCLES``)
+stays above a sixth of ``refine_shift_m`` mean that even the fine step does not settle the
+prediction; the filter's health then reads ``degraded``. A median, because single cycles
+spike: with an STE 1.25 times the nominal (plant and twin alike, 3500 rpm) the fine shift's
+median is 0.033 um, its 90th percentile 0.06 and its largest 0.7, and a flag on any cycle
+above a tenth read ``degraded`` throughout a filter that was white and consistent. At
+4000 rpm, where the teeth separate a quarter of the time and the motion is barely
+predictable (5 and 2.5 us plant steps 0.3 m/s^2 apart after 0.05 s, 14 after 0.3 s), the
+fine shift is 0.14 um (median) and the filter, consistent by its NIS, had read ``ok``
+1.1-1.5 um (6-9 sigma) off its plant's clearance for 0.35 s; at 4500 rpm the fine shift is
+0.02 um.
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 
 MAX_HOLD_FACTOR = 64
 """Largest back-off of the hold on the fine step, in multiples of ``hold_cycles``."""
 UNRESOLVED_CYCLES = 20
-"""Cycles ``unresolved`` stays set after a fine-step cycle that was not calm."""
+"""Fine-step cycles whose median shift ``unresolved`` judges."""
+UNRESOLVED_FRACTION = 1.0 / 6.0
+"""``unresolved`` while that median exceeds this fraction of ``refine_shift_m`` (0.1 um)."""
 CALM_FRACTION = 0.1
 """A shift below this fraction of ``refine_shift_m`` is calm."""
 
@@ -77,7 +85,7 @@ class SigmaStepControl:
         self._calm = 0
         self._trial = False  # on the coarse step, freshly back from the fine one
         self._trial_cycles = 0
-        self._unresolved_left = 0
+        self._fine_shifts: deque[float] = deque(maxlen=UNRESOLVED_CYCLES)
 
     @property
     def step_s(self) -> float:
@@ -85,8 +93,10 @@ class SigmaStepControl:
 
     @property
     def unresolved(self) -> bool:
-        """Whether a recent cycle on the fine step was not calm (see the module)."""
-        return self._unresolved_left > 0
+        """Whether the recent fine-step cycles' median shift is large (see the module)."""
+        f = self._fine_shifts
+        return (len(f) >= f.maxlen // 2
+                and float(np.median(f)) > UNRESOLVED_FRACTION * self.refine_shift_m)
 
     def observe(self, shift: np.ndarray, applied: bool) -> None:
         """Note one cycle: the reference's fine-minus-coarse shift (state, SI; positions first)
@@ -95,8 +105,10 @@ class SigmaStepControl:
             return
         size = float(np.max(np.abs(shift[:4])))
         calm = size < CALM_FRACTION * self.refine_shift_m
-        self._unresolved_left = (UNRESOLVED_CYCLES if self.fine and applied and not calm
-                                 else max(0, self._unresolved_left - 1))
+        if self.fine and applied:
+            self._fine_shifts.append(size)
+        else:
+            self._fine_shifts.clear()
         if not applied:
             self.fine, self._calm, self._trial = False, 0, False
             return

@@ -74,17 +74,17 @@ def test_rattle_returns_to_the_coarse_step_and_zero_threshold_never_refines():
     assert off.step_s == 100e-6
 
 
-def test_a_fine_step_that_does_not_settle_is_unresolved_for_a_while():
+def test_a_fine_step_that_does_not_settle_is_unresolved_by_its_median():
     from twin.step_control import UNRESOLVED_CYCLES
 
-    c = _settled(SigmaStepControl(100e-6, 0.6e-6, 5))
-    assert not c.unresolved
+    c = _settled(SigmaStepControl(100e-6, 0.6e-6, 1000))
     c.observe(_shift(1.0), True)  # refine
-    assert not c.unresolved  # that cycle ran on the coarse step: refining is the answer
-    c.observe(_shift(0.2), True)  # the fine step still moves the prediction by 0.2 um
-    assert c.unresolved and c.step_s == 50e-6
-    for _ in range(UNRESOLVED_CYCLES - 1):
-        c.observe(_shift(0.01), True)
-        assert c.unresolved
-    c.observe(_shift(0.01), True)
+    assert not c.unresolved
+    for k in range(UNRESOLVED_CYCLES):
+        c.observe(_shift(0.7 if k % 5 == 0 else 0.03), True)  # spikes: not unresolved
+        assert not c.unresolved and c.step_s == 50e-6
+    for _ in range(UNRESOLVED_CYCLES):
+        c.observe(_shift(0.14), True)  # the 4000 rpm case: the fine step does not settle
+    assert c.unresolved
+    c.observe(_shift(200.0), False)  # rattle: back to coarse, the fine history forgotten
     assert not c.unresolved
