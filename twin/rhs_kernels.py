@@ -250,11 +250,7 @@ def contact_accelerations(y: np.ndarray, dy: np.ndarray, phi: float, w: float, w
         alpha0 = P[ALPHA0]
         d_dd = -ax * math.sin(alpha0) - ay * math.cos(alpha0) - e_dd + s_dd
         return wdot, wdot, d_dd, -d_dd
-    big_x = P[L0] + y[2] - y[0]
-    big_y = y[3] - y[1]
-    l = math.sqrt(big_x * big_x + big_y * big_y)
-    inv_l = 1.0 / l
-    c_be, s_be = big_x * inv_l, big_y * inv_l
+    l, inv_l, _, c_be, s_be, _, _ = centre_line(y[0], y[1], y[2], y[3], P[L0])
     vx, vy = y[7] - y[5], y[8] - y[6]
     ldot = c_be * vx + s_be * vy
     betadot = (c_be * vy - s_be * vx) * inv_l
