@@ -94,6 +94,9 @@ class _Recorder:
     def reset(self, y0: np.ndarray | None = None) -> None:
         self.resets += 1
 
+    def resume(self, gap_s: float) -> None:
+        self.resets += 1  # a break in the drive all the same
+
 
 def collect_drive(source) -> DriveData:
     """Run ``source`` (a loop Source, e.g. bridges.sources.McapSource) through the loop's

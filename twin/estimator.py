@@ -22,7 +22,8 @@ outputs through the posterior. Safety (``twin.estimator_safety``, ``estimator_he
 unusable samples are skipped per sample and channel; an update whose NIS ratio exceeds a gate
 is undone; a windowed NIS ratio monitors consistency; repeated rejections or a windowed ratio
 far off re-inflate the covariance (``recovering``); recoveries back to back restart the
-filter from its prior (``restart_after_recoveries``).
+filter from its prior (``restart_after_recoveries``); after a hole in the data it resumes with
+what it knew of the bearing (``twin.estimator_lifecycle``).
 """
 
 from __future__ import annotations
@@ -32,20 +33,13 @@ import time
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
-from .estimator_health import (
-    FilterCounters,
-    Health,
-    NisMonitor,
-    RecoveryStreak,
-    ResidualWhiteness,
-    RestartSettling,
-)
+from .estimator_health import FilterCounters, Health
 from .estimator_kernels import outputs_of_points, scaled_constants
+from .estimator_lifecycle import DIM_Z, I_THETA, FilterLifecycle
 from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
 from .estimator_safety import (
     contract_points,
     physical,
-    reinflated,
     symmetric_positive,
     usable_samples,
 )
@@ -62,20 +56,15 @@ from .estimator_update import (
     stacked_log_likelihood,
     tempering,
 )
-from .layout import SEG_TIN0, SEG_TL0
 from .model import CM, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
 from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
-from .signals import Estimate
 from .simulation import static_equilibrium
-from .step_control import SigmaStepControl
-from .tracking import TrackerOutput, settling_segments, twin_state_from
+from .tracking import TrackerOutput, twin_state_from
 
 __all__ = ["VirtualSensor", "EstimatorTuning", "FilterCounters", "Health", "BatchedUKF",
            "CachedSimplexSigmaPoints", "robust_sqrt", "I_THETA", "project_on_span"]
 
-DIM_Z = 4
-I_THETA = N_STATE
 LN_MIN, LN_MAX = -10.0, 4.0
 """Bounds of the logarithms seen by the model: a sigma point far out in the tail must not
 hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
@@ -89,7 +78,7 @@ PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
 states act on the predicted samples instead (``twin.estimator_sensor``)."""
 
 
-class VirtualSensor:
+class VirtualSensor(FilterLifecycle):
     """UKF tracker (``twin.tracking.Tracker``): model state, bearing clearance and uncertain
     parameters from the accelerometers, with the derived meshing quantities and their
     uncertainties.
@@ -156,31 +145,6 @@ class VirtualSensor:
     def initial_covariance(self) -> np.ndarray:
         return np.diag(self.prior_std() ** 2)
 
-    def reset(self, y0: np.ndarray | None = None) -> None:
-        y = self._y0 if y0 is None else np.asarray(y0, dtype=np.float64)
-        x = np.zeros(self.dim_x)
-        x[:N_STATE] = y / self.scale
-        self.ukf.x, self.ukf.P = x, self.initial_covariance()
-        self.ukf.x_prior, self.ukf.P_prior = x.copy(), self.ukf.P.copy()
-        self._y_ref, tu = y.copy(), self.tuning
-        self.monitor = NisMonitor(tu.nis_window_updates)
-        self.whiteness = ResidualWhiteness(tu.nis_window_updates)
-        self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
-        self._cap_noise = True  # while starting (see EstimatorTuning.startup_noise_std_cap)
-        self.log_likelihood = 0.0
-        self._rejected_in_a_row = self._recovering_left = 0
-        self.streak = RecoveryStreak(2 * tu.recovery_updates)
-        self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
-        self._count = self._cycles = 0
-        self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
-            tu.sigma_max_step_s, tu.sigma_refine_shift_m * (tu.reference_max_step_s > 0.0),
-            tu.sigma_refine_hold_cycles,
-            round(tu.startup_s / (tu.update_every_samples * self.sample_period_s)))
-        self._cold = y0 is None and tu.presettle_s > 0.0
-        self.last_estimate: Estimate | None = None
-        self.cycle_estimates: list[Estimate] = []
-        """The estimates of every cycle of the last ``process`` call (one per state)."""
-
     # -- the model through the filter's coordinates ------------------------------------------
 
     def clearances_of(self, theta: np.ndarray, ln_max: float = LN_MAX) -> np.ndarray:
@@ -244,28 +208,6 @@ class VirtualSensor:
             return  # not the filter's own points (a lone state propagated)
         if contract_points(points, ukf.Wm, ukf.Wc, self._spread_bound / self.scale):
             self.counters.contractions += 1
-
-    def _recover(self) -> None:
-        """Distrust the estimate: re-inflate P, the parameters' variances capped at priors."""
-        tu, ukf = self.tuning, self.ukf
-        ukf.P = reinflated(ukf.P, tu.recovery_inflation, I_THETA,
-                           self.prior_std()[I_THETA:] ** 2)
-        self._recovering_left, self._rejected_in_a_row = tu.recovery_updates, 0
-        self.monitor.clear()
-        self.counters.recoveries += 1
-        self.streak.add(self.counters.updates)
-
-    def _restart(self, seg: np.ndarray) -> None:
-        """Start again from the prior, settled under ``seg``'s inputs, keeping the likelihood
-        and the noise learnt (then uncapped: a misfit that outlived a start is no start's)."""
-        keep = (self.last_estimate, self.log_likelihood, self.noise_var)
-        c = self.tuning.clearance_prior_m
-        self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
-        self.last_estimate, self.log_likelihood, self.noise_var = keep
-        self._cap_noise = False
-        self._presettle(seg)
-        self.settling.start()
-        self.counters.restarts += 1
 
     def _predict(self, segs: np.ndarray) -> bool:
         """The prior across ``segs``; False after a numerical failure (then re-inflated)."""
@@ -431,20 +373,6 @@ class VirtualSensor:
     @property
     def clearance_m(self) -> float:
         return float(self.clearances_of(self.ukf.x[I_THETA:I_THETA + 1])[0])
-
-    def _advance_alone(self, x: np.ndarray, segs: np.ndarray) -> None:
-        """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at the
-        fine step, with its own clearance and parameters."""
-        tu, m = self.tuning, self.model
-        ys = np.ascontiguousarray(x[None, :N_STATE] * self.scale)
-        propagate_points(ys, self.constants_of(x[None, :]), self.clearances_of(x[None, I_THETA]),
-                         segs, m.comp_p, m.comp_g, tu.reference_max_step_s or tu.sigma_max_step_s,
-                         ys[0].copy(), m.P, 0.0, 0.0, np.empty((1, segs.shape[0], 4)))
-        x[:N_STATE] = ys[0] / self.scale
-
-    def _presettle(self, seg: np.ndarray) -> None:
-        """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
-        self._advance_alone(self.ukf.x, settling_segments(seg, self.tuning.presettle_s))
 
     # -- the Tracker protocol ------------------------------------------------------------------
 

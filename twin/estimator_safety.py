@@ -95,3 +95,22 @@ def reinflated(p: np.ndarray, factor: float, first_capped: int,
                                     np.maximum(prior_var, var[first_capped:]))
     f = np.sqrt(new / np.maximum(var, 1e-300))
     return p * np.outer(f, f)
+
+
+def carried_over(x_new: np.ndarray, p_new: np.ndarray, x_old: np.ndarray, p_old: np.ndarray,
+                 first: int, walk_var: np.ndarray, prior_var: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """A fresh state (``x_new``, ``p_new``: the prior) that keeps the old posterior's slow
+    states from index ``first`` on (the clearance and the parameters), their covariance grown
+    by ``walk_var`` (the random walks over the time not seen) and each variance capped at the
+    larger of ``prior_var`` and its old value, correlations among them kept. The fast states
+    start from the prior, uncorrelated with the slow ones: what tied them is stale."""
+    x, p = x_new.copy(), p_new.copy()
+    x[first:] = x_old[first:]
+    block = p_old[first:, first:] + np.diag(walk_var)
+    var = np.diag(block).copy()
+    cap = np.maximum(prior_var, np.diag(p_old)[first:])
+    f = np.sqrt(np.minimum(var, cap) / np.maximum(var, 1e-300))
+    p[first:, first:] = block * np.outer(f, f)
+    p[:first, first:] = p[first:, :first] = 0.0
+    return x, p

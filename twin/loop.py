@@ -25,6 +25,10 @@ only once the source is drained (:meth:`TwinLoop.settle`). A clock that goes bac
 than ``max_time_jump_s`` on a stream, confirmed by the stream's next message, is a new epoch
 too (:mod:`twin.admission`).
 
+Gaps. After a hole of more than ``max_gap_s`` between blocks, or shed blocks, the tracker
+resumes (``Tracker.resume``, ``tracker_resumes``): the time not seen says nothing of the
+bearing, so the UKF keeps its clearance and parameters and starts its coordinates again.
+
 Overload. The live loop drains its source always and, when it cannot keep up, reports
 ``behind`` and sheds blocks by the policy of :mod:`twin.overload`; a replay waits instead.
 :mod:`twin.loop_run` is the pump: it polls the source and drives the loop until done.
@@ -297,13 +301,15 @@ class TwinLoop(CountersView):
             if not block.n_samples:  # all before data time 0 once re-stamped
                 return
         ep = self.epoch
+        hole_s = 0.0 if ep.t_int_ns is None else (block.t0_ns - ep.t_int_ns) * 1e-9
         times, rows, n_gap, restart = ep.block_rows(block, self.cfg.max_gap_s)
         if restart:
-            self.tracker.reset()
-            self.counters.tracker_resets += 1
+            # the time not seen says nothing of the bearing: the tracker keeps what it knew
+            self.tracker.resume(hole_s)
+            self.counters.tracker_resumes += 1
             if restart == "gap":
                 self._once("gap_reset", "a gap of more than %g s between blocks: tracker "
-                           "restarted", self.cfg.max_gap_s)
+                           "resumed", self.cfg.max_gap_s)
         self.counters.gap_samples += n_gap
         segs = ep.inputs.segments(ep.t_int_ns, times)
         self._take_output(self.tracker.process(segs, times, rows))

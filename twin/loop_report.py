@@ -41,6 +41,10 @@ class LoopCounters:
     restarts: int = 0
     """New epochs (a new plant or a restarted clock)."""
     tracker_resets: int = 0
+    """Tracker started again from scratch (a non-finite output)."""
+    tracker_resumes: int = 0
+    """Tracker started again after a hole in the data (a gap, shed blocks), keeping what it
+    knew of slow parameters (``Tracker.resume``)."""
     sink_errors: int = 0
     processing_s: float = 0.0
     """Wall time spent building segments and in the tracker."""

@@ -9,9 +9,11 @@ backlog, not capped by any queue's depth. Then:
 - above ``shed_lag_s``, or when the pending blocks exceed ``max_pending_blocks`` or
   ``max_pending_bytes``, the oldest pending blocks are shed until the lag is
   ``catchup_lag_s`` and the queue within its bounds, each counted by reason (``backlog`` or
-  ``queue_full``) in ``shed_by_reason``. The tracker restarts at the first kept block, as after
-  a long gap: coasting open loop across the shed blocks would cost the UKF about as much as
-  filtering them (its work is the propagation of its sigma points), so it would not catch up.
+  ``queue_full``) in ``shed_by_reason``. The tracker resumes at the first kept block, as after
+  a long gap (``Tracker.resume``: the UKF starts its coordinates again and keeps the
+  clearance and parameters it had, their variance grown over the hole): coasting open loop
+  across the shed blocks would cost the UKF about as much as filtering them (its work is the
+  propagation of its sigma points), so it would not catch up.
 
 Without ``shed_load`` (a replay from a file), the loop stops polling at those bounds instead
 (back-pressure) and sheds nothing.

@@ -55,7 +55,12 @@ class Tracker(Protocol):
         ...
 
     def reset(self, y0: np.ndarray | None = None) -> None:
-        """Start again (for a new plant, or after a long gap in the input)."""
+        """Start again, forgetting all (a new plant, a new epoch, a diverged state)."""
+        ...
+
+    def resume(self, gap_s: float) -> None:
+        """Go on after ``gap_s`` of input not seen (a long gap, shed blocks): the fast state
+        starts again; what the tracker knows of slow parameters may be kept."""
         ...
 
 
@@ -106,6 +111,9 @@ class OpenLoopTracker:
     def reset(self, y0: np.ndarray | None = None) -> None:
         self.y = (self._y0 if y0 is None else np.asarray(y0, dtype=np.float64)).copy()
         self._count = 0
+
+    def resume(self, gap_s: float) -> None:
+        self.reset()  # open loop: nothing slow to keep
 
     def process(self, segs: np.ndarray, t_ns: np.ndarray, accel: np.ndarray) -> TrackerOutput:
         n = segs.shape[0]

@@ -179,12 +179,25 @@ def test_an_outlier_as_the_very_first_message_costs_no_later_message(make_tracke
     assert loop.t_int_ns == 10 * BLOCK_NS - PERIOD
 
 
+class ResumeLog(OpenLoopTracker):
+    """The open loop, noting the holes it is told to resume after."""
+
+    def resume(self, gap_s):
+        self.holes_s = [*getattr(self, "holes_s", []), gap_s]
+        super().resume(gap_s)
+
+
 def test_a_real_jump_of_the_clock_loses_nothing(make_tracker):
     """Beyond the window, but confirmed by the stream's next message: a gap, not an outlier."""
     good = drive(5) + drive(5, t_start=60_000_000_000)
-    s, _ = run(make_tracker, good)
+    model = build_model(song2025())
+    tracker = ResumeLog(model, make_tracker().y)
+    s, _ = run(lambda: tracker, good)
     assert s.rejected == 0 and s.accepted == len(good) and s.blocks == 10
-    assert s.tracker_resets == 1  # restarted at the first block after the 60 s gap
+    # resumed at the first block after the gap (not reset: a tracker keeps what it knew),
+    # told how long it was: from the last sample integrated to the block's first
+    assert s.tracker_resumes == 1 and s.tracker_resets == 0
+    assert tracker.holes_s == [pytest.approx(60.0 - 5 * BLOCK_NS * 1e-9 + PERIOD * 1e-9)]
 
 
 def test_lag_is_the_backlog_in_data_time_not_a_queue_depth(make_tracker):
@@ -233,6 +246,9 @@ class SlowTracker:
     def reset(self, y0=None):
         self.inner.reset(y0)
 
+    def resume(self, gap_s):
+        self.inner.resume(gap_s)
+
 
 def test_overload_is_bounded_behind_shed_counted_and_caught_up(make_tracker):
     """Data at 2x real time into a tracker that manages 1x while slow: the loop says
@@ -263,6 +279,7 @@ def test_overload_is_bounded_behind_shed_counted_and_caught_up(make_tracker):
     last_behind = len(states) - 1 - states[::-1].index("behind")
     assert "running" in states[last_behind:], states
     assert states[-1] == "stopped" and loop.t_int_ns == 300 * BLOCK_NS - PERIOD
+    assert 1 <= c.tracker_resumes <= c.shed and c.tracker_resets == 0  # after shed blocks
 
 
 # ----------------------------------------------------------------------------- live

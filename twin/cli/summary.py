@@ -37,6 +37,7 @@ def summary_dict(s: LoopSummary, *, live: bool = False) -> dict:
         "gap_samples": c.gap_samples,
         "restarts": c.restarts,
         "tracker_resets": c.tracker_resets,
+        "tracker_resumes": c.tracker_resumes,
         "sink_errors": c.sink_errors,
         "estimate": estimate,
     }

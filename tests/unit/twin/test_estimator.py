@@ -310,6 +310,42 @@ def test_reset_returns_to_the_prior(converged, model):
     np.testing.assert_array_equal(est.ukf.P[:10, :10], est.initial_covariance()[:10, :10])
 
 
+def test_after_a_hole_in_the_data_the_filter_keeps_what_it_knew_of_the_bearing(converged):
+    """``resume`` (the loop's call after a long gap or shed blocks): the coordinates start
+    from the prior, the clearance keeps its posterior grown by its random walk over the hole
+    (a closed form: var + walk^2 gap), and the filter tracks again within the band from the
+    first cycle, where a reset to the prior starts over, micrometres off."""
+    est0, _, (segs, t_ns, acc), truth = converged
+    gap_s = 2.0
+    post_var = est0.ukf.P[I_THETA, I_THETA]
+    resumed, fresh = copy.deepcopy(est0), copy.deepcopy(est0)
+    resumed.resume(gap_s)
+    fresh.reset()
+    tu = est0.tuning
+    assert resumed.ukf.x[I_THETA] == est0.ukf.x[I_THETA]
+    assert resumed.ukf.P[I_THETA, I_THETA] == pytest.approx(
+        post_var + tu.clearance_walk_per_sqrt_s ** 2 * gap_s, rel=1e-12)
+    np.testing.assert_array_equal(resumed.ukf.P[:I_THETA, :I_THETA],
+                                  est0.initial_covariance()[:I_THETA, :I_THETA])
+    assert not resumed.ukf.P[:I_THETA, I_THETA:].any()  # what tied them is stale
+    np.testing.assert_array_equal(resumed.noise_var, est0.noise_var)
+    n = int(round(0.4 / DT))
+    runs = {name: [x for _, es in feed(e, segs[:n], t_ns[:n], acc[:n]) for x in es]
+            for name, e in (("resumed", resumed), ("fresh", fresh))}
+    c = np.array([(x.bearing_clearance_m, x.bearing_clearance_std_m) for x in runs["resumed"]])
+    assert np.all(np.abs(c[:, 0] - TRUE_C) <= 2 * c[:, 1])  # covered at every cycle
+    grown_std = TRUE_C * math.sqrt(post_var + tu.clearance_walk_per_sqrt_s ** 2 * gap_s)
+    assert np.abs(c[:, 0] - TRUE_C).max() < 0.5e-6 and c[:, 1].max() < 1.1 * grown_std
+    assert c[-1, 1] < 0.5 * grown_std  # the data narrows it again
+    # a reset starts again from the prior: 8 um off at a 9 um sigma, 1.5 um off after 0.1 s
+    fresh = runs["fresh"][0]
+    assert abs(fresh.bearing_clearance_m - TRUE_C) > 10 * np.abs(c[:, 0] - TRUE_C).max()
+    assert fresh.bearing_clearance_std_m > 5 * c[0, 1]
+    # honest about the coordinates it is finding again: recovering while it starts, then ok
+    assert runs["resumed"][0].health == "recovering" and runs["resumed"][-1].health == "ok"
+    assert resumed.counters.restarts == est0.counters.restarts
+
+
 # --- a plant that is not the twin's model --------------------------------------------------------
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from twin.estimator_safety import (
+    carried_over,
     contract_points,
     physical,
     reinflated,
@@ -109,3 +110,28 @@ def test_compiled_checks_agree_with_their_numpy_definitions():
         expect_ok = bool(np.isfinite(x).all() and np.isfinite(p).all()
                          and (np.abs(y) <= bound).all())
         assert physical(x, p, scale, bound) == expect_ok
+
+
+def test_carried_over_keeps_the_slow_states_grows_them_and_caps_at_the_prior():
+    """The slow block (from ``first``) is the old posterior plus the walks, each variance
+    capped at the larger of the prior's and its own old one, its correlation kept; the fast
+    block is the new prior's, uncorrelated with the slow one."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(5, 5))
+    p_old = a @ a.T + 0.1 * np.eye(5)
+    x_old = rng.normal(size=5)
+    x_new, p_new = np.zeros(5), np.diag([9.0, 9.0, 9.0, 4.0, 4.0])
+    var_old = np.diag(p_old)[3:]
+    prior = np.array([var_old[0] + 10.0, var_old[1] + 0.5])  # the second walk passes it
+    walk = np.array([1.0, 2.0])
+    x, p = carried_over(x_new, p_new, x_old, p_old, 3, walk, prior)
+    np.testing.assert_array_equal(x[:3], 0.0)
+    np.testing.assert_array_equal(x[3:], x_old[3:])
+    np.testing.assert_array_equal(p[:3, :3], p_new[:3, :3])
+    assert not p[:3, 3:].any() and not p[3:, :3].any()
+    assert p[3, 3] == pytest.approx(var_old[0] + 1.0)
+    assert p[4, 4] == pytest.approx(prior[1])  # capped
+    grown = p_old[3:, 3:] + np.diag(walk)
+    rho = grown[0, 1] / np.sqrt(grown[0, 0] * grown[1, 1])
+    assert p[3, 4] / np.sqrt(p[3, 3] * p[4, 4]) == pytest.approx(rho)
+    np.linalg.cholesky(p)  # still a covariance

@@ -1,0 +1,119 @@
+"""How the virtual sensor starts, recovers, restarts and resumes (a part of
+``twin.estimator.VirtualSensor``, which holds the filter these methods act on).
+
+- ``reset``: from the prior, all learnt forgotten (a new plant, a new epoch);
+- ``_recover``: re-inflate the covariance when the filter distrusts its estimate;
+- ``_restart``: from the prior after recoveries back to back, keeping the noise learnt;
+- ``resume``: after a hole in the data (a gap, shed blocks) the fast coordinates start
+  again, the slow clearance and parameters keep their posterior, grown by their random walks
+  over the hole: the hole says nothing about the bearing, so forgetting it would throw away
+  seconds of convergence and read ``recovering`` for as long.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .estimator_health import NisMonitor, RecoveryStreak, ResidualWhiteness, RestartSettling
+from .estimator_safety import carried_over, reinflated
+from .layout import SEG_TIN0, SEG_TL0
+from .model import N_STATE
+from .parallel_kernels import propagate_points
+from .signals import Estimate
+from .simulation import static_equilibrium
+from .step_control import SigmaStepControl
+from .tracking import settling_segments
+
+DIM_Z = 4
+"""Measured channels: a_xp, a_yp, a_xg, a_yg."""
+I_THETA = N_STATE
+"""State index of ln(c / c_prior); the uncertain parameters follow it."""
+
+
+class FilterLifecycle:
+    """The starts of ``VirtualSensor`` (a mixin: it acts on the sensor's filter and
+    settings)."""
+
+    def reset(self, y0: np.ndarray | None = None) -> None:
+        """Start from the prior at ``y0`` (None: the start state, settled open loop under the
+        first inputs), forgetting all that was learnt."""
+        y = self._y0 if y0 is None else np.asarray(y0, dtype=np.float64)
+        x = np.zeros(self.dim_x)
+        x[:N_STATE] = y / self.scale
+        self.ukf.x, self.ukf.P = x, self.initial_covariance()
+        self.ukf.x_prior, self.ukf.P_prior = x.copy(), self.ukf.P.copy()
+        self._y_ref, tu = y.copy(), self.tuning
+        self.monitor = NisMonitor(tu.nis_window_updates)
+        self.whiteness = ResidualWhiteness(tu.nis_window_updates)
+        self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
+        self._cap_noise = True  # while starting (see EstimatorTuning.startup_noise_std_cap)
+        self.log_likelihood = 0.0
+        self._rejected_in_a_row = self._recovering_left = 0
+        self.streak = RecoveryStreak(2 * tu.recovery_updates)
+        self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
+        self._count = self._cycles = 0
+        self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
+            tu.sigma_max_step_s, tu.sigma_refine_shift_m * (tu.reference_max_step_s > 0.0),
+            tu.sigma_refine_hold_cycles,
+            round(tu.startup_s / (tu.update_every_samples * self.sample_period_s)))
+        self._cold = y0 is None and tu.presettle_s > 0.0
+        self.last_estimate: Estimate | None = None
+        self.cycle_estimates: list[Estimate] = []
+        """The estimates of every cycle of the last ``process`` call (one per state)."""
+
+    def resume(self, gap_s: float) -> None:
+        """Go on after ``gap_s`` of data not seen (a hole in the input, shed blocks): the
+        coordinates start again as after ``reset`` (settled under the next inputs, with the
+        start-up's fine step and tempered updates); the clearance and the parameters keep
+        their posterior, grown by their walks over the gap (``carried_over``), and the noise
+        learnt is kept (capped while starting only if within the cap)."""
+        x_old, p_old, noise_var = self.ukf.x.copy(), self.ukf.P.copy(), self.noise_var
+        keep, tu = (self.last_estimate, self.log_likelihood), self.tuning
+        self.reset()
+        if not (np.isfinite(x_old).all() and np.isfinite(p_old).all()):
+            return
+        walk_var = np.diag(self.process_noise(max(gap_s, 0.0), 0.0))[I_THETA:]
+        ukf = self.ukf
+        ukf.x, ukf.P = carried_over(ukf.x, ukf.P, x_old, p_old, I_THETA, walk_var,
+                                    self.prior_std()[I_THETA:] ** 2)
+        ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
+        self.last_estimate, self.log_likelihood = keep
+        cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2
+        self.noise_var, self._cap_noise = noise_var, bool(np.all(noise_var <= cap * cap))
+
+    def _recover(self) -> None:
+        """Distrust the estimate: re-inflate P, the parameters' variances capped at priors."""
+        tu, ukf = self.tuning, self.ukf
+        ukf.P = reinflated(ukf.P, tu.recovery_inflation, I_THETA,
+                           self.prior_std()[I_THETA:] ** 2)
+        self._recovering_left, self._rejected_in_a_row = tu.recovery_updates, 0
+        self.monitor.clear()
+        self.counters.recoveries += 1
+        self.streak.add(self.counters.updates)
+
+    def _restart(self, seg: np.ndarray) -> None:
+        """Start again from the prior, settled under ``seg``'s inputs, keeping the likelihood
+        and the noise learnt (then uncapped: a misfit that outlived a start is no start's)."""
+        keep = (self.last_estimate, self.log_likelihood, self.noise_var)
+        c = self.tuning.clearance_prior_m
+        self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
+        self.last_estimate, self.log_likelihood, self.noise_var = keep
+        self._cap_noise = False
+        self._presettle(seg)
+        self.settling.start()
+        self.counters.restarts += 1
+
+    def _advance_alone(self, x: np.ndarray, segs: np.ndarray) -> None:
+        """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at the
+        fine step, with its own clearance and parameters."""
+        tu, m = self.tuning, self.model
+        ys = np.ascontiguousarray(x[None, :N_STATE] * self.scale)
+        propagate_points(ys, self.constants_of(x[None, :]), self.clearances_of(x[None, I_THETA]),
+                         segs, m.comp_p, m.comp_g, tu.reference_max_step_s or tu.sigma_max_step_s,
+                         ys[0].copy(), m.P, 0.0, 0.0, np.empty((1, segs.shape[0], 4)))
+        x[:N_STATE] = ys[0] / self.scale
+
+    def _presettle(self, seg: np.ndarray) -> None:
+        """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
+        self._advance_alone(self.ukf.x, settling_segments(seg, self.tuning.presettle_s))
+
