@@ -96,33 +96,9 @@ def make_tracker(kind: str):
     return OpenLoopTracker(model, y0, state_every=10)
 
 
-def rerun_maps_estimator_fields() -> list[str]:
-    """Give the estimator's newer Estimate fields an entity path where bridges/rerun_log.py
-    does not yet map them (the estimator and main branches not merged yet: without this the
-    Rerun sink raises KeyError on every UKF batch). Returns the fields it added."""
-    from bridges import rerun_log
-
-    added = []
-    for field, group in (("hertz_constant_N_per_m1p5", "/filter/hertz_constant"),
-                         ("support_stiffness_N_per_m", "/filter/support_stiffness")):
-        if field not in rerun_log.FIELD_GROUPS:
-            rerun_log.FIELD_GROUPS[field] = group
-            added.append(field)
-    key = "estimate/accel_noise_std_m_per_s2"
-    try:
-        rerun_log.entity_for(key)
-    except KeyError:
-        rerun_log.DIRECT_PATHS[key] = "/filter/accel_noise_std"
-        added.append(key)
-    return added
-
-
 def make_sinks(out_dir: str, tag: str, on: bool) -> list:
     if not on:
         return []
-    if added := rerun_maps_estimator_fields():
-        print(f"note: bridges/rerun_log.py has no entity path for {', '.join(added)}: "
-              "mapped here for this run (a fix for bridges/)", flush=True)
     return [McapSink(os.path.join(out_dir, f"{tag}.mcap")),
             RerunSink(rrd_path=os.path.join(out_dir, f"{tag}.rrd"))]
 

@@ -50,7 +50,6 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_loop import (  # noqa: E402
     make_tracker,
     plant_messages,
-    rerun_maps_estimator_fields,
     warm_messages,
 )
 from yardstick import yardstick_line  # noqa: E402
@@ -206,9 +205,6 @@ def soak(args: argparse.Namespace, out_dir: str) -> tuple[list[Report], object]:
 
 def chosen_sinks(out_dir: str, tag: str, kinds: tuple[str, ...]) -> list:
     """The sinks of bench/bench_loop.py's make_sinks, only those asked for."""
-    if "rerun" in kinds and (added := rerun_maps_estimator_fields()):
-        print(f"note: bridges/rerun_log.py has no entity path for {', '.join(added)}: "
-              "mapped here for this run", flush=True)
     sinks: list = []
     if "mcap" in kinds:
         sinks.append(McapSink(os.path.join(out_dir, f"{tag}.mcap")))
