@@ -36,7 +36,12 @@ from filterpy.kalman import MerweScaledSigmaPoints
 from .estimator_health import FilterCounters, Health
 from .estimator_kernels import outputs_of_points, scaled_constants
 from .estimator_lifecycle import DIM_Z, I_THETA, FilterLifecycle
-from .estimator_outputs import estimate_record, parameter_moments, weighted_moments
+from .estimator_outputs import (
+    estimate_record,
+    lognormal_moments,
+    parameter_moments,
+    weighted_moments,
+)
 from .estimator_safety import (
     contract_points,
     physical,
@@ -353,9 +358,13 @@ class VirtualSensor(FilterLifecycle):
         ukf, tu = self.ukf, self.tuning
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         _, aux = self._outputs(pts, seg)
-        # unclipped at LN_MAX: one the data cannot bound (rattle) reads wide, not 546 +/- 0.15
-        vals = np.column_stack((aux, self.clearances_of(pts[:, I_THETA], PUBLISHED_LN_MAX)))
-        mean, std = weighted_moments(vals, ukf.Wm, ukf.Wc)
+        mean, std = weighted_moments(aux, ukf.Wm, ukf.Wc)
+        # the lognormal's own moments, not the points': with ln c as wide as its prior (no
+        # data can bound it in rattle) a few points' e^theta swung 12 +- 5 to 35 +- 107 um
+        # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)
+        c = lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
+                              LN_MIN, PUBLISHED_LN_MAX)
+        mean, std = np.append(mean, c[0]), np.append(std, c[1])
         self.last_estimate = estimate_record(
             t_ns, mean, std, self.parameter_estimates(pts),
             clearance_model_std_m=tu.clearance_model_std_m,

@@ -20,6 +20,17 @@ def weighted_moments(values: np.ndarray, wm: np.ndarray, wc: np.ndarray
     return mean, np.sqrt(np.maximum(wc @ (values - mean) ** 2, 0.0))
 
 
+def lognormal_moments(scale: float, mu: float, var: float, mu_min: float, mu_max: float
+                      ) -> tuple[float, float]:
+    """Mean and std of ``scale * exp(theta)`` for a Gaussian theta (mean ``mu`` clipped to
+    [``mu_min``, ``mu_max``], variance ``var``): scale e^(mu + var/2) and that times
+    sqrt(e^var - 1)."""
+    mu = min(max(float(mu), mu_min), mu_max)
+    var = max(float(var), 0.0)
+    mean = scale * math.exp(mu + 0.5 * var)
+    return mean, mean * math.sqrt(math.expm1(var))
+
+
 def estimate_record(t_ns: int, mean: np.ndarray, std: np.ndarray,
                     parameters: dict[str, tuple[float, float]], *, clearance_model_std_m: float,
                     center_distance_model_std_m: float, nis: float, health: str,

@@ -16,6 +16,7 @@ from twin import estimator as estimator_module
 from twin.drives import Drive
 from twin.estimator import I_THETA, VirtualSensor
 from twin.estimator_health import RecoveryStreak, RestartSettling
+from twin.estimator_outputs import lognormal_moments
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
 from twin.params import song2025
@@ -476,6 +477,29 @@ def test_a_clearance_past_the_models_bound_is_published_wide(converged):
     c = EstimatorTuning().clearance_prior_m * math.exp(5.0)
     assert e.bearing_clearance_m == pytest.approx(c * math.exp(0.5 ** 2 / 2), rel=0.15)
     assert e.bearing_clearance_std_m > 0.3 * c
+
+
+def test_a_clearance_as_wide_as_its_prior_is_published_as_the_lognormal_it_is(converged):
+    """ln c ~ N(0, 1), as after a reset: the published clearance is the lognormal's mean and
+    std, c_prior e^(1/2) and that times sqrt(e - 1), on either of the alternating sigma-point
+    sets (their e^theta had swung from 12 +- 5 to 35 +- 107 um from one cycle to the next)."""
+    est = copy.deepcopy(converged[0])
+    est.reset()
+    c0 = EstimatorTuning().clearance_prior_m
+    seg = np.array(est.model.constant_segment(1e-4))
+    for mirrored in (False, True):
+        est.ukf.points_fn.base.mirrored = mirrored
+        est._derived(seg, 0)
+        e = est.last_estimate
+        assert e.bearing_clearance_m == pytest.approx(c0 * math.exp(0.5), rel=1e-9)
+        assert math.hypot(c0 * math.exp(0.5) * math.sqrt(math.e - 1.0),
+                          est.tuning.clearance_model_std_m) == pytest.approx(
+            e.bearing_clearance_std_m, rel=1e-9)
+    rng = np.random.default_rng(0)  # and the closed form is the lognormal's
+    draws = 3e-6 * np.exp(rng.normal(0.4, 0.3, 400_000))
+    m, sd = lognormal_moments(3e-6, 0.4, 0.09, -10.0, 7.0)
+    assert m == pytest.approx(draws.mean(), rel=3e-3) and sd == pytest.approx(draws.std(),
+                                                                              rel=1e-2)
 
 
 def test_the_sensors_turns_are_estimated_not_blamed_on_the_clearance(model):
