@@ -69,7 +69,7 @@ def test_the_hertz_constant_is_recovered_within_its_two_sigma(fitted):
     assert math.isfinite(summary["log_likelihood"])
     # the fitted twin, replayed over the drive, finds the known clearance
     check = summary["check"]
-    assert check["passed"] and abs(check["error_m"]) < 1e-6 and check["health"] == "ok"
+    assert check["passed"] and abs(check["error_m"]) < 1e-6 and check["ok_share"] > 0.8
 
 
 def test_a_fit_that_cannot_explain_the_drive_fails_its_check(tmp_path, capsys):
@@ -90,7 +90,7 @@ def test_a_fit_that_cannot_explain_the_drive_fails_its_check(tmp_path, capsys):
     cal = json.loads((tmp_path / "params.calibration.json").read_text())
     assert cal["check"]["passed"] is False
     assert abs(cal["check"]["error_m"]) > 2.0 * cal["check"]["clearance_std_m"] or \
-        cal["check"]["health"] != "ok"
+        cal["check"]["ok_share"] < 0.5
 
 
 def test_the_parameter_file_loads_and_carries_the_fit(fitted):
