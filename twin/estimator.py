@@ -28,6 +28,7 @@ what it knew of the bearing (``twin.estimator_lifecycle``).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -77,6 +78,17 @@ PUBLISHED_LN_MAX = LN_MAX + 3.0  # in the published clearance (11 mm): unphysica
 PARAMETER_LN_BOUND = 1.5
 """Bound of ln(value / nominal) seen by the model (a factor 0.22-4.5): a point in the tail must
 not hand the stepper a bearing or support whose contact cuts take thousands of steps."""
+RATTLE_HOLD_S = 0.5
+"""For this long after a cycle the model could not predict (tooth rattle: the reference's
+correction skipped), the twin publishes what no data bounds: the clearance's prior (10 +-
+10 um, as a lognormal 16.5 +- 21.7 um) and, added to the centre distance's std as its model
+error, the bound on the points' spread (sqrt 2 x ``max_position_std_m``, 71 um); health is
+``degraded``. At 6000 rpm (plant equal to the model, truth 17 um) three cycles in four are
+skipped, and the filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at a 1-2 um
+std) were covered 0 % and 18 % of the time. Chaos is intermittently predictable, so the
+calm cycles between count too. The filter itself keeps learning: holding the clearance at
+its prior let the points' clearances span 0.2-500 um and threw the centre distance
+millimetres off."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
                      "mesh_damping": (CM,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
@@ -124,7 +136,11 @@ class VirtualSensor(FilterLifecycle):
                          for k, p in self._filters.items()}
         self.ukf = self._filters[tu.sigma_points]
         self._y0 = np.array(y0, dtype=np.float64)
-        self._pred_acc = np.empty((0, 0, 4))
+        self._pred_acc, self._rattle_left = np.empty((0, 0, 4)), 0
+        self._prior_clearance = lognormal_moments(
+            tu.clearance_prior_m, 0.0, (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2,
+            LN_MIN, PUBLISHED_LN_MAX)
+        self._rattle_l_std = math.sqrt(2.0) * tu.max_position_std_m
         self.counters = FilterCounters()
         self.process_noise = ProcessNoise(tu, dim_x, self.parameter_index, self._consider)
         self.reset()
@@ -174,7 +190,10 @@ class VirtualSensor(FilterLifecycle):
             m.comp_p, m.comp_g, step, self._y_ref, self.constants_of(mean)[0],
             float(self.clearances_of(mean[:, I_THETA])[0]), tu.reference_max_step_s, acc,
             self._spread_bound, shift)
-        self.counters.reference_skips += not applied and tu.reference_max_step_s > 0.0
+        skipped = not applied and tu.reference_max_step_s > 0.0
+        self.counters.reference_skips += skipped
+        hold = round(RATTLE_HOLD_S / max(float(segs[:, SEG_H].sum()), 1e-9))
+        self._rattle_left = hold if skipped else max(0, self._rattle_left - 1)
         self.counters.fine_step_cycles += step < tu.sigma_max_step_s
         self.steps.observe(shift, applied)  # and the step of the next (twin.step_control)
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
@@ -330,7 +349,8 @@ class VirtualSensor(FilterLifecycle):
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded
-                or self.steps.unresolved):  # the model's prediction unsettled at any step
+                or self.steps.unresolved  # the model's prediction unsettled at any step
+                or self._rattle_left):  # or lost (see RATTLE_HOLD_S)
             return Health.DEGRADED
         i = list(self.parameter_index.values())
         drift = np.abs(self.ukf.x[i]) > tu.parameter_drift_sigmas * self.prior_std()[i]
@@ -362,13 +382,15 @@ class VirtualSensor(FilterLifecycle):
         # the lognormal's own moments, not the points': with ln c as wide as its prior (no
         # data can bound it in rattle) a few points' e^theta swung 12 +- 5 to 35 +- 107 um
         # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)
-        c = lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
-                              LN_MIN, PUBLISHED_LN_MAX)
+        c = (self._prior_clearance if self._rattle_left else  # see RATTLE_HOLD_S
+             lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
+                               LN_MIN, PUBLISHED_LN_MAX))
         mean, std = np.append(mean, c[0]), np.append(std, c[1])
         self.last_estimate = estimate_record(
             t_ns, mean, std, self.parameter_estimates(pts),
             clearance_model_std_m=tu.clearance_model_std_m,
-            center_distance_model_std_m=tu.center_distance_model_std_m,
+            center_distance_model_std_m=(self._rattle_l_std if self._rattle_left
+                                         else tu.center_distance_model_std_m),
             nis=self.monitor.mean(), health=self.health().value,
             noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())))
         self.settling.add(self.last_estimate, self._count * self.sample_period_s)

@@ -51,7 +51,7 @@ class FilterLifecycle:
         self._rejected_in_a_row = self._recovering_left = 0
         self.streak = RecoveryStreak(2 * tu.recovery_updates)
         self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
-        self._count = self._cycles = 0
+        self._count = self._cycles = self._rattle_left = 0
         self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
             tu.sigma_max_step_s, tu.sigma_refine_shift_m * (tu.reference_max_step_s > 0.0),
             tu.sigma_refine_hold_cycles,

@@ -158,8 +158,9 @@ class Estimate:
     """Normalised innovation squared over its degrees of freedom (1 when the filter is
     consistent), averaged over the last window; never NaN (0 before the first update)."""
     health: str
-    """``ok``, ``degraded`` (innovations inconsistent), ``recovering`` (covariance re-inflated,
-    or the filter still starting)."""
+    """``ok``, ``degraded`` (innovations inconsistent, or the model's prediction unsettled or
+    lost: in tooth rattle the clearance published is its prior, 16.5 +- 21.7 um, since no
+    data bounds it), ``recovering`` (covariance re-inflated, or the filter still starting)."""
     hertz_constant_N_per_m1p5: float | None = None
     """Estimated Hertz constant K_b of the driving bearing (when the filter estimates it)."""
     hertz_constant_std_N_per_m1p5: float | None = None

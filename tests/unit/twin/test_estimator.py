@@ -390,15 +390,23 @@ def test_tooth_rattle_neither_crawls_nor_throws_the_mean_away(model):
     """At 6000 rpm the teeth separate most of the time and the vibration is chaotic: the
     reference's fine-minus-coarse shift is no discretisation error there and is skipped
     (added to every point, cycle after cycle, it threw the mean metres off within 0.1 s and
-    the stepper crawled through it). The filter stays in the gearbox and says it is not
-    tracking."""
-    est, ests, truth = run_plant(model, 17e-6, 6000.0, 0.2)
+    the stepper crawled through it). The filter stays in the gearbox, says it is not
+    tracking, and publishes bands as wide as what it cannot know (``RATTLE_HOLD_S``)."""
+    est, ests, truth = run_plant(model, 17e-6, 6000.0, 1.0)
     assert est.counters.reference_skips > 0
     assert np.all(np.abs(est.state) <= est.tuning.state_bound())
-    l_err = [abs(x.center_distance_m - truth[x.t_ns].center_distance_m) for x in ests
-             if x.t_ns in truth]
-    assert max(l_err) < 1e-3  # far from tracking, but no metres
+    l_err = np.array([(x.t_ns, abs(x.center_distance_m - truth[x.t_ns].center_distance_m))
+                      for x in ests if x.t_ns in truth])
+    assert l_err[l_err[:, 0] < 0.2e9, 1].max() < 1e-3  # far from tracking, but no metres
+    assert l_err[:, 1].max() < 5e-3  # 2.9 mm at 0.28 s, a restart's start, in rattle
     assert {x.health for x in ests[-5:]} <= {"degraded", "recovering"}
+    # and its bands say what it does not know: the clearance and the centre distance covered
+    late = [x for x in ests[len(ests) // 2:] if x.t_ns in truth]
+    c_cov = np.mean([abs(x.bearing_clearance_m - 17e-6) <= 2 * x.bearing_clearance_std_m
+                     for x in late])
+    l_cov = np.mean([abs(x.center_distance_m - truth[x.t_ns].center_distance_m)
+                     <= 2 * x.center_distance_std_m for x in late])
+    assert c_cov == 1.0 and l_cov >= 0.9, (c_cov, l_cov)
 
 
 def test_bearing_stiffer_than_the_catalogue_is_identified(model):
