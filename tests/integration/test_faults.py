@@ -385,3 +385,47 @@ def test_the_live_twin_survives_every_fault_and_stops_on_a_signal(sig):
         "bad_rate": 2, "block_too_long": 1, "time_out_of_range": 1, "time_jump": 1}
     assert summary["messages"]["accepted"] == 2 * (1 + 30 * 10) + 30
     assert summary["blocks"] == 30 and summary["held_blocks"] == 0
+
+
+class EstimateSink:
+    def __init__(self) -> None:
+        self.estimates: list = []
+
+    def write(self, batch: OutputBatch) -> None:
+        self.estimates.extend(batch.estimates)
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_network_hole_costs_the_virtual_sensor_nothing_it_knew():
+    """The real UKF through the loop: a simulated plant whose messages vanish for 1.2 s (past
+    ``max_gap_s``). The loop resumes the filter at the first block after the hole; the
+    clearance estimate goes on within its band from that block, where a reset would start
+    again from its 10 +- 10 um prior."""
+    from twin.drives import Drive
+    from twin.estimator import VirtualSensor
+    from twin.plant import Plant
+    from twin.signals import TruthState
+
+    p = song2025().replace(**{"bearing.clearance_m": 20e-6})
+    plant = Plant(p, Drive.from_params(p, speed_rpm=1000.0), settle_s=0.1, seed=4,
+                  accel_noise_rms_m_per_s2=0.1)
+    hole = (1_000_000_000, 2_200_000_000)
+    sent = [s for s in plant.samples(2.6) if not isinstance(s, TruthState)
+            and not hole[0] <= sample_time_ns(s) < hole[1]]
+    lo = song2025().loads
+    sensor = VirtualSensor.from_params(song2025(), lo.input_torque_mean_Nm,
+                                       lo.load_torque_mean_Nm)
+    sink = EstimateSink()
+    s = TwinLoop(sensor, [sink]).run(IterSource(sent))
+    assert s.counters.tracker_resumes == 1 and s.counters.tracker_resets == 0
+    assert s.counters.rejected == 0
+    before = [e for e in sink.estimates if 0.8e9 <= e.t_ns < hole[0]]
+    after = [e for e in sink.estimates if e.t_ns >= hole[1]]
+    assert before and len(after) >= 30
+    assert all(abs(e.bearing_clearance_m - 20e-6) < 0.5e-6 for e in before)
+    for e in after:  # from the first block after the hole
+        assert abs(e.bearing_clearance_m - 20e-6) <= max(2 * e.bearing_clearance_std_m, 0.3e-6)
+        assert e.bearing_clearance_std_m < 1.5e-6
+    assert after[0].health == "recovering" and after[-1].health == "ok"
