@@ -190,10 +190,11 @@ class VirtualSensor(FilterLifecycle):
             m.comp_p, m.comp_g, step, self._y_ref, self.constants_of(mean)[0],
             float(self.clearances_of(mean[:, I_THETA])[0]), tu.reference_max_step_s, acc,
             self._spread_bound, shift)
-        skipped = not applied and tu.reference_max_step_s > 0.0
-        self.counters.reference_skips += skipped
-        hold = round(RATTLE_HOLD_S / max(float(segs[:, SEG_H].sum()), 1e-9))
-        self._rattle_left = hold if skipped else max(0, self._rattle_left - 1)
+        if not applied and tu.reference_max_step_s > 0.0:
+            self.counters.reference_skips += 1
+            self._rattle_left = round(RATTLE_HOLD_S / max(float(segs[:, SEG_H].sum()), 1e-9))
+        elif self._rattle_left:
+            self._rattle_left -= 1
         self.counters.fine_step_cycles += step < tu.sigma_max_step_s
         self.steps.observe(shift, applied)  # and the step of the next (twin.step_control)
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)

@@ -93,7 +93,12 @@ def reinflated(p: np.ndarray, factor: float, first_capped: int,
     new = var * factor
     new[first_capped:] = np.minimum(new[first_capped:],
                                     np.maximum(prior_var, var[first_capped:]))
-    f = np.sqrt(new / np.maximum(var, 1e-300))
+    return with_variances(p, new)
+
+
+def with_variances(p: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """``p`` rescaled to the variances ``var``, its correlations kept."""
+    f = np.sqrt(var / np.maximum(np.diag(p), 1e-300))
     return p * np.outer(f, f)
 
 
@@ -108,9 +113,7 @@ def carried_over(x_new: np.ndarray, p_new: np.ndarray, x_old: np.ndarray, p_old:
     x, p = x_new.copy(), p_new.copy()
     x[first:] = x_old[first:]
     block = p_old[first:, first:] + np.diag(walk_var)
-    var = np.diag(block).copy()
     cap = np.maximum(prior_var, np.diag(p_old)[first:])
-    f = np.sqrt(np.minimum(var, cap) / np.maximum(var, 1e-300))
-    p[first:, first:] = block * np.outer(f, f)
+    p[first:, first:] = with_variances(block, np.minimum(np.diag(block), cap))
     p[:first, first:] = p[first:, :first] = 0.0
     return x, p

@@ -31,6 +31,7 @@ from twin.signals import (
     LoopState,
     SpeedSample,
     TorqueSample,
+    TruthState,
     sample_time_ns,
 )
 from twin.simulation import static_equilibrium
@@ -387,26 +388,15 @@ def test_the_live_twin_survives_every_fault_and_stops_on_a_signal(sig):
     assert summary["blocks"] == 30 and summary["held_blocks"] == 0
 
 
-class EstimateSink:
-    def __init__(self) -> None:
-        self.estimates: list = []
-
-    def write(self, batch: OutputBatch) -> None:
-        self.estimates.extend(batch.estimates)
-
-    def close(self) -> None:
-        pass
-
-
 def test_a_network_hole_costs_the_virtual_sensor_nothing_it_knew():
     """The real UKF through the loop: a simulated plant whose messages vanish for 1.2 s (past
     ``max_gap_s``). The loop resumes the filter at the first block after the hole; the
     clearance estimate goes on within its band from that block, where a reset would start
     again from its 10 +- 10 um prior."""
+    from twin.cli.batch import EstimateCollector
     from twin.drives import Drive
     from twin.estimator import VirtualSensor
     from twin.plant import Plant
-    from twin.signals import TruthState
 
     p = song2025().replace(**{"bearing.clearance_m": 20e-6})
     plant = Plant(p, Drive.from_params(p, speed_rpm=1000.0), settle_s=0.1, seed=4,
@@ -417,7 +407,7 @@ def test_a_network_hole_costs_the_virtual_sensor_nothing_it_knew():
     lo = song2025().loads
     sensor = VirtualSensor.from_params(song2025(), lo.input_torque_mean_Nm,
                                        lo.load_torque_mean_Nm)
-    sink = EstimateSink()
+    sink = EstimateCollector()
     s = TwinLoop(sensor, [sink]).run(IterSource(sent))
     assert s.counters.tracker_resumes == 1 and s.counters.tracker_resets == 0
     assert s.counters.rejected == 0
