@@ -9,7 +9,7 @@ does not at 6000 rpm) is fitted with ``twin calibrate`` and the monitoring drive
 again with the calibrated parameter file. Per run it prints:
 
 * the clearance at the end with its sigma, and its truth;
-* the time until the clearance stays within 1 um of the truth;
+* the time until the clearance stays within 1 um of the truth, with a sigma below 1 um;
 * 2-sigma coverage of clearance and centre distance after the first second;
 * the centre distance RMS error (after the first second);
 * health: fractions ok / degraded / recovering, and whether health was not ``ok`` whenever
@@ -221,7 +221,9 @@ def score(estimates: list, truth: dict[int, tuple[float, float]], t_start_ns: in
     ec, ecd = c - tc, cd - tcd
     late = t > 1.0
     finite = np.isfinite(ec) & np.isfinite(sc) & np.isfinite(ecd) & np.isfinite(scd)
-    off = np.nonzero(~(np.abs(ec) <= 1e-6))[0]
+    # within 1 um at a sigma that says so: a prior's mean (16.5 +- 21.7 um, published where
+    # no data bounds the clearance) near the truth is no estimate
+    off = np.nonzero(~((np.abs(ec) <= 1e-6) & (sc <= 1e-6)))[0]
     settle = 0.0 if off.size == 0 else (float(t[off[-1] + 1]) if off[-1] + 1 < t.size
                                         else None)
     bad = ~((np.abs(ec) <= 2 * sc) & (np.abs(ecd) <= 2 * scd))

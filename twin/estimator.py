@@ -140,7 +140,7 @@ class VirtualSensor(FilterLifecycle):
         self._prior_clearance = lognormal_moments(
             tu.clearance_prior_m, 0.0, (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2,
             LN_MIN, PUBLISHED_LN_MAX)
-        self._rattle_l_std = math.sqrt(2.0) * tu.max_position_std_m
+        self._held_l_std = math.sqrt(2.0) * tu.max_position_std_m
         self.counters = FilterCounters()
         self.process_noise = ProcessNoise(tu, dim_x, self.parameter_index, self._consider)
         self.reset()
@@ -344,14 +344,26 @@ class VirtualSensor(FilterLifecycle):
 
     # -- outputs -----------------------------------------------------------------------------
 
-    def health(self) -> Health:
+    def health(self, evidence: Health | None = None) -> Health:
+        """The ``evidence``'s health (None: now), ``degraded`` at least while the bands are
+        held wide (``_held``)."""
+        h = self._evidence() if evidence is None else evidence
+        return Health.DEGRADED if h is Health.OK and self._held else h
+
+    @property
+    def _held(self) -> bool:
+        """Whether the published bands are what no data bounds (see RATTLE_HOLD_S and
+        ``estimator_health.MISMATCH_WINDOW_S``)."""
+        return bool(self._rattle_left) or self.mismatch.lost
+
+    def _evidence(self) -> Health:
+        """What the filter's innovations, steps and parameters say of it now."""
         tu = self.tuning
         if self._recovering_left > 0 or self.settling.active or self._starting:
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded
-                or self.steps.unresolved  # the model's prediction unsettled at any step
-                or self._rattle_left):  # or lost (see RATTLE_HOLD_S)
+                or self.steps.unresolved):  # the model's prediction unsettled at any step
             return Health.DEGRADED
         i = list(self.parameter_index.values())
         drift = np.abs(self.ukf.x[i]) > tu.parameter_drift_sigmas * self.prior_std()[i]
@@ -374,27 +386,41 @@ class VirtualSensor(FilterLifecycle):
         return parameter_moments(pts, self.parameter_index, nominal, ukf.Wm, ukf.Wc,
                                  PARAMETER_LN_BOUND, ANGLE_PARAMETERS)
 
+    def prior_parameter_estimates(self) -> dict[str, tuple[float, float]]:
+        """(value, std) of each uncertain parameter under its prior alone (closed forms, as
+        ``parameter_estimates``'s units): what is published while no data bounds them."""
+        std = self.prior_std()
+        return {n: ((0.0, float(std[i])) if n in ANGLE_PARAMETERS else lognormal_moments(
+                    self.model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0,
+                    0.0, float(std[i]) ** 2, -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
+                for n, i in self.parameter_index.items()}
+
     def _derived(self, seg: np.ndarray, t_ns: int) -> np.ndarray:
         """Unscented transform of the model's outputs (and the clearance) through (x, P)."""
         ukf, tu = self.ukf, self.tuning
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         _, aux = self._outputs(pts, seg)
         mean, std = weighted_moments(aux, ukf.Wm, ukf.Wc)
+        evidence = self._evidence()
+        if not self._starting or self.settling.active:  # a restart's start counts
+            self.mismatch.add(evidence is not Health.OK)
         # the lognormal's own moments, not the points': with ln c as wide as its prior (no
         # data can bound it in rattle) a few points' e^theta swung 12 +- 5 to 35 +- 107 um
         # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)
-        c = (self._prior_clearance if self._rattle_left else  # see RATTLE_HOLD_S
-             lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
-                               LN_MIN, PUBLISHED_LN_MAX))
+        own = lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
+                                LN_MIN, PUBLISHED_LN_MAX)
+        c = self._prior_clearance if self._held else own
         mean, std = np.append(mean, c[0]), np.append(std, c[1])
         self.last_estimate = estimate_record(
-            t_ns, mean, std, self.parameter_estimates(pts),
+            t_ns, mean, std,
+            self.prior_parameter_estimates() if self._held else self.parameter_estimates(pts),
             clearance_model_std_m=tu.clearance_model_std_m,
-            center_distance_model_std_m=(self._rattle_l_std if self._rattle_left
+            center_distance_model_std_m=(self._held_l_std if self._held
                                          else tu.center_distance_model_std_m),
-            nis=self.monitor.mean(), health=self.health().value,
+            nis=self.monitor.mean(), health=self.health(evidence).value,
             noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())))
-        self.settling.add(self.last_estimate, self._count * self.sample_period_s)
+        self.settling.add(own[0], math.hypot(own[1], tu.clearance_model_std_m),
+                          self._count * self.sample_period_s)
         return mean[:N_AUX]
 
     @property

@@ -151,11 +151,47 @@ class RestartSettling:
         self.active = True
         self._c.clear()
 
-    def add(self, estimate, data_s: float) -> None:
-        """The newest ``Estimate``, ``data_s`` of data after the restart."""
+    def add(self, clearance_m: float, clearance_std_m: float, data_s: float) -> None:
+        """The filter's newest clearance and its std, ``data_s`` of data after the restart."""
         if not self.active:
             return
-        self._c.append(estimate.bearing_clearance_m)
+        self._c.append(clearance_m)
         moving = len(self._c) < self._c.maxlen or abs(
-            self._c[-1] - self._c[0]) > 2.0 * estimate.bearing_clearance_std_m
+            self._c[-1] - self._c[0]) > 2.0 * clearance_std_m
         self.active = data_s < self.settle_s or moving
+
+
+MISMATCH_WINDOW_S = 0.5
+"""The same bands while the filter's evidence has read not ``ok`` for half of this window's
+cycles, until it reads so for at most a tenth (``MismatchWindow``): a model that misses a
+force of the plant biases the clearance beyond any sigma it computes, and the twin, which
+cannot tell by how much, publishes what it knows without the data. 3500 rpm, truth 17 um,
+uncalibrated: accelerometers 5 % hot 46.2 +- 0.7 um, covered 32 %; one sample late 7.8 +-
+0.9 um, 0 %; gravity along +x 13.0 +- 0.3 um, 12 %; STE x1.25 20.8 +- 0.7 um, 8 %."""
+
+
+class MismatchWindow:
+    """Whether the filter's own evidence says, persistently, that its model misses the plant:
+    of the last ``window`` cycles (start-ups not counted) at least ``enter_share`` read not
+    ``ok``; once lost, until at most ``leave_share`` do. A model without a force the plant has
+    (a mass eccentricity, a gravity in the wrong direction, a 5 % hot accelerometer, a sample
+    of delay) biases the clearance by 4-30 um at a sigma of 0.2-0.9 um; health reads
+    ``degraded`` or ``recovering`` 63-100 % of the time there, but no sigma the filter
+    computes knows how far off its mean is."""
+
+    def __init__(self, window: int, enter_share: float = 0.5, leave_share: float = 0.1) -> None:
+        self._flags: deque[bool] = deque(maxlen=max(1, window))
+        self._enter = enter_share * self._flags.maxlen
+        self._leave = leave_share * self._flags.maxlen
+        self._bad = 0
+        self.lost = False
+
+    def add(self, mismatch: bool) -> None:
+        if len(self._flags) == self._flags.maxlen:
+            self._bad -= self._flags[0]
+        self._flags.append(bool(mismatch))
+        self._bad += bool(mismatch)
+        if self._bad >= self._enter:
+            self.lost = True
+        elif self._bad <= self._leave and len(self._flags) == self._flags.maxlen:
+            self.lost = False

@@ -14,7 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .estimator_health import NisMonitor, RecoveryStreak, ResidualWhiteness, RestartSettling
+from .estimator_health import (
+    MISMATCH_WINDOW_S,
+    MismatchWindow,
+    NisMonitor,
+    RecoveryStreak,
+    ResidualWhiteness,
+    RestartSettling,
+)
 from .estimator_safety import carried_over, reinflated
 from .layout import SEG_TIN0, SEG_TL0
 from .model import N_STATE
@@ -52,6 +59,8 @@ class FilterLifecycle:
         self.streak = RecoveryStreak(2 * tu.recovery_updates)
         self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
         self._count = self._cycles = self._rattle_left = 0
+        self.mismatch = MismatchWindow(round(
+            MISMATCH_WINDOW_S / (tu.update_every_samples * self.sample_period_s)))
         self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
             tu.sigma_max_step_s, tu.sigma_refine_shift_m * (tu.reference_max_step_s > 0.0),
             tu.sigma_refine_hold_cycles,
@@ -68,7 +77,7 @@ class FilterLifecycle:
         their posterior, grown by their walks over the gap (``carried_over``), and the noise
         learnt is kept (capped while starting only if within the cap)."""
         x_old, p_old, noise_var = self.ukf.x.copy(), self.ukf.P.copy(), self.noise_var
-        keep, tu = (self.last_estimate, self.log_likelihood), self.tuning
+        keep, tu = (self.last_estimate, self.log_likelihood, self.mismatch), self.tuning
         self.reset()
         if not (np.isfinite(x_old).all() and np.isfinite(p_old).all()):
             return
@@ -77,7 +86,7 @@ class FilterLifecycle:
         ukf.x, ukf.P = carried_over(ukf.x, ukf.P, x_old, p_old, I_THETA, walk_var,
                                     self.prior_std()[I_THETA:] ** 2)
         ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
-        self.last_estimate, self.log_likelihood = keep
+        self.last_estimate, self.log_likelihood, self.mismatch = keep
         cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2
         self.noise_var, self._cap_noise = noise_var, bool(np.all(noise_var <= cap * cap))
 
@@ -94,10 +103,10 @@ class FilterLifecycle:
     def _restart(self, seg: np.ndarray) -> None:
         """Start again from the prior, settled under ``seg``'s inputs, keeping the likelihood
         and the noise learnt (then uncapped: a misfit that outlived a start is no start's)."""
-        keep = (self.last_estimate, self.log_likelihood, self.noise_var)
+        keep = (self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch)
         c = self.tuning.clearance_prior_m
         self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
-        self.last_estimate, self.log_likelihood, self.noise_var = keep
+        self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch = keep
         self._cap_noise = False
         self._presettle(seg)
         self.settling.start()

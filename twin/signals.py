@@ -159,8 +159,10 @@ class Estimate:
     consistent), averaged over the last window; never NaN (0 before the first update)."""
     health: str
     """``ok``, ``degraded`` (innovations inconsistent, or the model's prediction unsettled or
-    lost: in tooth rattle the clearance published is its prior, 16.5 +- 21.7 um, since no
-    data bounds it), ``recovering`` (covariance re-inflated, or the filter still starting)."""
+    lost), ``recovering`` (covariance re-inflated, or the filter still starting). In tooth
+    rattle, and while the evidence has read not ``ok`` for half of the last 0.5 s (a model
+    that misses a force of the plant), the clearance published is its prior, 16.5 +- 21.7 um,
+    and the centre distance's std includes a 71 um model error: no data bounds them."""
     hertz_constant_N_per_m1p5: float | None = None
     """Estimated Hertz constant K_b of the driving bearing (when the filter estimates it)."""
     hertz_constant_std_N_per_m1p5: float | None = None

@@ -7,7 +7,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -255,20 +254,17 @@ def test_recoveries_back_to_back_restart_from_the_prior(converged):
 
 
 def test_after_a_restart_health_waits_for_the_clearance_to_stop_moving():
-    def est(c):
-        return SimpleNamespace(bearing_clearance_m=c, bearing_clearance_std_m=0.2e-6)
-
     settle = RestartSettling(1.0, 40)
-    settle.add(est(15e-6), 2.0)
+    settle.add(15e-6, 0.2e-6, 2.0)
     assert not settle.active  # never restarted
     settle.start()
     for k in range(150):  # climbing 0.02 um a cycle: 0.8 um a window, 4 sigma
-        settle.add(est(15e-6 + 0.02e-6 * k), 0.01 * k)
+        settle.add(15e-6 + 0.02e-6 * k, 0.2e-6, 0.01 * k)
     assert settle.active  # 1.5 s after the restart, still converging
     for k in range(40):
-        settle.add(est(18e-6), 1.5 + 0.01 * k)
+        settle.add(18e-6, 0.2e-6, 1.5 + 0.01 * k)
     assert not settle.active
-    settle.add(est(30e-6), 2.0)
+    settle.add(30e-6, 0.2e-6, 2.0)
     assert not settle.active  # settled until the next restart
 
 
@@ -533,12 +529,23 @@ def test_a_hot_accelerometer_is_not_ok_when_the_gain_is_not_estimated(model):
     filter either settles 3-5 um off with a 100-fold noise estimate, its NIS ratio near 1
     but its residual coloured (``ResidualWhiteness``: ``degraded``), or, since the start-up
     runs on the halved step throughout, keeps recovering and restarting (21-25 um, with a
-    std of 0.4-7 um). Either way no estimate after the first second reads ``ok``."""
+    std of 0.4-7 um). Either way no estimate after the first second reads ``ok``, and what
+    it publishes is the prior's band (``MISMATCH_WINDOW_S``), which covers the truth, not
+    its own mean, which is off (without the hold: covered 0-32 % of the time)."""
     est, ests, truth = run_plant(model, 17e-6, 3500.0, 1.5,
                                  sensor=SensorModel(gain=(1.05,) * 4))
     late = [x for x in ests if x.t_ns >= 1.0e9]
     assert all(x.health != "ok" for x in late)
-    assert abs(np.mean([x.bearing_clearance_m for x in late]) - 17e-6) > 2e-6  # it is off
+    assert abs(est.clearance_m - 17e-6) > 2e-6  # the filter's own mean is off
+    assert est.mismatch.lost
+    covered = [abs(x.bearing_clearance_m - 17e-6) <= 2 * x.bearing_clearance_std_m
+               for x in late]
+    assert np.mean(covered) >= 0.9
+    # and the parameters as their priors: K_b's ln std 0.4 is a lognormal's relative std
+    # sqrt(e^0.16 - 1), not the 0.0-0.1 % the filter's own K_b claims 4-8 % off
+    last = late[-1]
+    assert last.hertz_constant_std_N_per_m1p5 / last.hertz_constant_N_per_m1p5 == \
+        pytest.approx(math.sqrt(math.expm1(0.4 ** 2)), rel=1e-9)
     # and it knows why: the residual's structure, or the recoveries it needed
     assert (est.whiteness.worst() > EstimatorTuning().residual_correlation_degraded
             or est.counters.recoveries > 0)
