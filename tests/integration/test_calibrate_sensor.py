@@ -79,11 +79,13 @@ def test_the_corrected_twin_finds_the_clearance_and_the_uncorrected_one_does_not
     if fault == "rotated_2deg":  # the filter estimates the turn of each sensor pair
         assert abs(raw_est - truth) < 1e-6 and abs(raw_est - truth) <= 2.0 * raw_std, (
             fault, raw_est, raw_std)
-    else:  # off, and either confidently so or saying it cannot be trusted
+    else:  # off, and either confidently so or saying it cannot be trusted; or publishing
+        # what no data bounds (the prior, 16.5 +- 21.7 um, whose mean may lie near 17 um)
         health = raw["estimate"]["health"]
-        assert abs(raw_est - truth) > 1e-6, (fault, raw_est, raw_std, health)
-        assert abs(raw_est - truth) > 2.0 * raw_std or health != "ok", (
-            fault, raw_est, raw_std, health)
+        unresolved = health != "ok" and raw_std > 1e-6
+        off = abs(raw_est - truth) > 1e-6 and (abs(raw_est - truth) > 2.0 * raw_std
+                                                or health != "ok")
+        assert unresolved or off, (fault, raw_est, raw_std, health)
 
 
 def test_a_bad_corrections_file_is_a_one_line_error(commissioned, tmp_path, capsys):
