@@ -272,15 +272,26 @@ def _long_run_score_covariance(jac: np.ndarray, res: np.ndarray, lags: int) -> n
     return s
 
 
-def sensor_corrections(knobs: list[Knob], coords: np.ndarray, sample_period_s: float
-                       ) -> dict[str, float]:
+SIGNIFICANT_SIGMAS = 2.0
+"""A fitted sensor knob closer than this many of its stds to its nominal is no correction:
+the twin's input is left as it is there. A correction is applied to every sample, so a
+poorly determined one is worse than none: an STE x1.25 commissioning fit (every physical
+constant within 0.02 %) put the gear's x gain at 1.0175 +- 0.017 and its pair's turn at
+-0.36 +- 0.34 deg, and the twin monitoring with those read ``degraded`` 84 % of the time."""
+
+
+def sensor_corrections(knobs: list[Knob], coords: np.ndarray, sample_period_s: float,
+                       coord_std: np.ndarray | None = None) -> dict[str, float]:
     """The sensor knobs' values as the parameter file's ``sensor_corrections`` (gain, bias in
     m/s^2, rotation in deg, delay in s), which :class:`twin.sensor_correction.SensorCorrection`
-    undoes on the twin's input."""
+    undoes on the twin's input; with ``coord_std`` (the fit's std of each coordinate), those
+    within ``SIGNIFICANT_SIGMAS`` of their nominal are nominal."""
     out: dict[str, float] = {}
-    for k, x in zip(knobs, coords, strict=True):
+    for i, (k, x) in enumerate(zip(knobs, coords, strict=True)):
         if k.kind != "sensor":
             continue
+        if coord_std is not None and abs(x - k.start) <= SIGNIFICANT_SIGMAS * coord_std[i]:
+            x = k.start
         v, _ = reported_value(SystemParams(), k, float(x), 0.0)
         out[k.name] = v * sample_period_s if k.name == "sensor.delay" else v
     return out
@@ -360,7 +371,7 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
         if k.name == "sensor.delay":
             v, sv = v * drive.sample_period_s, sv * drive.sample_period_s
         fitted[k.name] = {"value": v, "std": sv, "unit": k.unit}
-    sensor = sensor_corrections(knobs, sol.x, drive.sample_period_s)
+    sensor = sensor_corrections(knobs, sol.x, drive.sample_period_s, std)
     params = apply_physical(base, knobs, sol.x)
     params = params.replace(name=f"{base.name}-calibrated")
     # Gaussian log-likelihood with each channel's residual variance at its ML value

@@ -7,9 +7,9 @@ those segments:
 
 - speed: linear between samples (the model interpolates linearly inside a segment too), held
   before the first and beyond the last sample;
-- torques: the Lagrange cubic through the four samples around each interval (they fluctuate
-  with the rotation, Eq. 31-32), held outside, restricted to samples up to the one covering
-  the block so that a block sees the same inputs live and in a replay;
+- torques: the Lagrange polynomial through the ``TORQUE_POINTS`` samples around each interval
+  (they fluctuate with the rotation, Eq. 31-32), held outside, restricted to samples up to the
+  one covering the block so that a block sees the same inputs live and in a replay;
 - angle: the trapezoid of the linear speed, anchored at the shaft angles the speed stream
   carries (``SpeedSample.angle_rad``), else integrated from data time 0.
 """
@@ -25,11 +25,18 @@ from .drives import RPM_TO_RAD_S
 from .layout import make_segments
 from .signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, TorqueSample
 
+TORQUE_POINTS = 6
+"""Samples in the torques' interpolating polynomial. At 3500 rpm (a 100 N m fluctuation at the
+shaft's 58 Hz, sampled at 1 kHz) the cubic was 0.021 N m RMS off between samples, and that
+alone doubled the filter's NIS ratio (0.6 -> 1.2 with the exact torques against the cubic's,
+the same plant and samples): with STE x1.25 it read 2.2, ``degraded`` on a right estimate.
+The error falls as (omega h)^points: six points are about 0.001 N m off."""
+
 
 @njit(cache=True)
-def _cubic_lagrange(ts: np.ndarray, vs: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """At each x, the Lagrange cubic through the four samples around its interval (one-sided
-    in the first and last intervals), held outside [ts[0], ts[-1]]; vs is (n, width)."""
+def _lagrange(ts: np.ndarray, vs: np.ndarray, x: np.ndarray, points: int) -> np.ndarray:
+    """At each x, the Lagrange polynomial through the ``points`` samples around its interval
+    (shifted to one side near the ends), held outside [ts[0], ts[-1]]; vs is (n, width)."""
     n, width = vs.shape
     out = np.empty((x.size, width))
     k = 0
@@ -39,12 +46,12 @@ def _cubic_lagrange(ts: np.ndarray, vs: np.ndarray, x: np.ndarray) -> np.ndarray
             k += 1
         while k > 0 and ts[k] > xc:
             k -= 1
-        s = min(max(k - 1, 0), n - 4)
+        s = min(max(k - (points // 2 - 1), 0), n - points)
         for w in range(width):
             out[m, w] = 0.0
-        for i in range(4):
+        for i in range(points):
             b = 1.0
-            for j in range(4):
+            for j in range(points):
                 if i != j:
                     b *= (xc - ts[s + j]) / (ts[s + i] - ts[s + j])
             for w in range(width):
@@ -61,8 +68,8 @@ class Stream:
     was 14 % of the loop at 3500 rpm).
     """
 
-    WINDOW_MARGIN = 3
-    """Samples kept on each side of the requested span: the cubic's stencil reaches two."""
+    WINDOW_MARGIN = 4
+    """Samples kept on each side of the requested span: a six-point stencil reaches three."""
 
     def __init__(self, width: int) -> None:
         self.width = width
@@ -96,15 +103,17 @@ class Stream:
     def last_t(self) -> int | None:
         return int(self._t[self._hi - 1]) if self._hi > self._lo else None
 
-    def at(self, t_ns: np.ndarray, base_ns: int, *, cubic: bool = False,
+    def at(self, t_ns: np.ndarray, base_ns: int, *, points: int = 2,
            upto_ns: int | None = None) -> np.ndarray:
         """Values at ``t_ns``, held outside the samples: shape (len(t_ns), width).
 
-        Linear in between, or with ``cubic`` the Lagrange cubic through the four samples
-        around each interval (one-sided at the ends). ``upto_ns`` restricts the interpolant
-        to samples at or before it, so that what a block sees does not depend on how far
-        ahead the input happens to have arrived (live and replay agree).
+        Linear in between (``points`` 2), or the Lagrange polynomial through the ``points``
+        (even) samples around each interval (one-sided at the ends). ``upto_ns`` restricts
+        the interpolant to samples at or before it, so that what a block sees does not depend
+        on how far ahead the input happens to have arrived (live and replay agree).
         """
+        if points < 2 or points % 2 or points > 2 * self.WINDOW_MARGIN:
+            raise ValueError(f"points must be even, 2-{2 * self.WINDOW_MARGIN}, not {points}")
         t_all = self.t
         if t_all.size == 0:
             raise RuntimeError("no samples")
@@ -113,19 +122,20 @@ class Stream:
             n = max(1, int(np.searchsorted(t_all, upto_ns, side="right")))
         t_req = np.asarray(t_ns, dtype=np.int64)
         # the samples around the span asked for give the same numbers as all of them: the
-        # same bracketing pair (linear) or four-sample stencil (cubic) at every time
+        # same bracketing pair (linear) or stencil at every time
         lo = max(0, int(np.searchsorted(t_all[:n], t_req.min(), side="right"))
                  - self.WINDOW_MARGIN)
         hi = min(n, int(np.searchsorted(t_all[:n], t_req.max(), side="left"))
                  + self.WINDOW_MARGIN)
-        hi = max(hi, min(n, 4))  # the cubic's stencil needs four
-        lo = min(lo, max(0, hi - 4))
+        hi = max(hi, min(n, points))  # the stencil needs that many
+        lo = min(lo, max(0, hi - points))
         ts = (t_all[lo:hi] - base_ns).astype(np.float64)
         x = (t_req - base_ns).astype(np.float64)
         vs = self._v[self._lo + lo:self._lo + hi]
-        if not cubic or n < 4:
+        points = min(points, (hi - lo) // 2 * 2)  # fewer while the stream is young
+        if points < 4:
             return np.stack([np.interp(x, ts, vs[:, k]) for k in range(self.width)], axis=1)
-        return _cubic_lagrange(ts, np.ascontiguousarray(vs), x)
+        return _lagrange(ts, np.ascontiguousarray(vs), x, points)
 
     def cover(self, t_ns: int) -> int | None:
         """The first sample time at or after ``t_ns`` (None if none has come yet)."""
@@ -133,9 +143,10 @@ class Stream:
         k = int(np.searchsorted(t_all, t_ns, side="left"))
         return int(t_all[k]) if k < t_all.size else None
 
-    def prune(self, t_ns: int) -> None:
-        """Forget samples before the last one at or before ``t_ns`` (still needed)."""
-        k = int(np.searchsorted(self.t, t_ns, side="right")) - 1
+    def prune(self, t_ns: int, keep: int = 1) -> None:
+        """Forget samples before the last ``keep`` at or before ``t_ns`` (still needed: the
+        last for the bracket, the ones before it for a stencil)."""
+        k = int(np.searchsorted(self.t, t_ns, side="right")) - keep
         if k > 0:
             self._lo += k
 
@@ -197,8 +208,9 @@ class DriveInputs:
         w = self.speed.at(ends, base)[:, 0]
         # The torques fluctuate with the rotation (Eq. 31-32): at 3500 rpm a straight line
         # between 1 kHz samples misses them by up to 1.7 N m, which moves the pinion by
-        # about a micrometre; the cubic is within 0.01 N m.
-        tq = self.torque.at(ends, base, cubic=True, upto_ns=self.torque.cover(int(times[-1])))
+        # about a micrometre (see TORQUE_POINTS)
+        tq = self.torque.at(ends, base, points=TORQUE_POINTS,
+                            upto_ns=self.torque.cover(int(times[-1])))
         h = (times - starts) * 1e-9
         cum = np.cumsum(0.5 * (w[:-1] + w[1:]) * h)
         self._anchor_angle(t_start_ns, float(w[0]), base)
@@ -210,7 +222,7 @@ class DriveInputs:
     def prune(self, t_ns: int) -> None:
         """Forget what no block at or after ``t_ns`` needs."""
         self.speed.prune(t_ns)
-        self.torque.prune(t_ns)
+        self.torque.prune(t_ns, keep=TORQUE_POINTS // 2)
 
 
 MAX_GAP_ROWS = 10_000

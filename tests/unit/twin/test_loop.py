@@ -334,17 +334,43 @@ def test_torque_interpolation_is_cubic_held_outside_and_blind_beyond_the_cover()
     for t in ts:
         st.add(int(t), (poly(t * 1e-6), -poly(t * 1e-6)))
     x = np.arange(0, 5_000_001, 50_000)
-    got = st.at(x, 1_000_000, cubic=True)
+    got = st.at(x, 1_000_000, points=4)
     np.testing.assert_allclose(got[:, 0], poly(x * 1e-6), rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(got[:, 1], -got[:, 0], rtol=0, atol=0)
-    outside = st.at(np.array([-5_000_000, 9_000_000]), 0, cubic=True)
+    outside = st.at(np.array([-5_000_000, 9_000_000]), 0, points=4)
     assert outside[0, 0] == poly(0.0) and outside[1, 0] == poly(5.0)
     # samples after the covering one must not change what a block sees (replay = live)
-    early = st.at(x[x <= 3_100_000], 0, cubic=True, upto_ns=3_100_000)
+    early = st.at(x[x <= 3_100_000], 0, points=4, upto_ns=3_100_000)
     st2 = Stream(2)
     for t in ts[:4]:
         st2.add(int(t), (poly(t * 1e-6), -poly(t * 1e-6)))
-    np.testing.assert_array_equal(early, st2.at(x[x <= 3_100_000], 0, cubic=True))
+    np.testing.assert_array_equal(early, st2.at(x[x <= 3_100_000], 0, points=4))
+
+
+def test_six_point_torques_reproduce_a_quintic_and_follow_the_shaft_fluctuation():
+    """Six points reproduce a quintic exactly, and the fluctuation of Eq. 31-32 at 3500 rpm
+    (100 N m at the shaft's 58.3 Hz) sampled at 1 kHz is followed to within the Lagrange
+    bound omega^6 h^6 / 6! x (the stencil's node product: 3.52 centred, 16.9 at the ends)
+    x 100 N m: 0.0012 N m inside, 0.006 at the ends, where the cubic is 0.04 N m off."""
+    poly = np.poly1d([0.3, -1.0, 2.0, 0.5, -3.0, 7.0])
+    ts = np.arange(0, 12_000_001, 1_000_000)
+    st = Stream(1)
+    for t in ts:
+        st.add(int(t), (poly(t * 1e-6),))
+    x = np.arange(0, 12_000_001, 37_000)
+    np.testing.assert_allclose(st.at(x, 0, points=6)[:, 0], poly(x * 1e-6), rtol=1e-9)
+    w = 3500.0 * np.pi / 30.0
+    sine = Stream(1)
+    for t in ts:
+        sine.add(int(t), (100.0 * np.sin(w * t * 1e-9),))
+    x = np.arange(0, 12_000_001, 10_000)
+    exact = 100.0 * np.sin(w * x * 1e-9)
+    err6 = np.abs(sine.at(x, 0, points=6)[:, 0] - exact)
+    err4 = np.abs(sine.at(x, 0, points=4)[:, 0] - exact)
+    inside = (x >= 2_000_000) & (x <= 10_000_000)
+    bound = (w * 1e-3) ** 6 / 720.0 * 100.0
+    assert err6[inside].max() <= 3.52 * bound and err6.max() <= 16.9 * bound
+    assert err4[inside].max() > 20 * err6[inside].max()
 
 
 def test_interpolation_over_a_long_stream_equals_numpy_over_all_its_samples():
@@ -369,5 +395,5 @@ def test_interpolation_over_a_long_stream_equals_numpy_over_all_its_samples():
     for t in ts:
         cub.add(int(t), (poly((t - ts[0]) * 1e-9),))
     x = np.sort(rng.integers(int(ts[2000]), int(ts[2010]), 40))
-    np.testing.assert_allclose(cub.at(x, int(ts[0]), cubic=True)[:, 0],
+    np.testing.assert_allclose(cub.at(x, int(ts[0]), points=4)[:, 0],
                                poly((x - ts[0]) * 1e-9), rtol=1e-9)

@@ -185,3 +185,17 @@ def test_the_corrections_beside_a_parameter_file_are_found_and_bad_ones_named(tm
     record.write_text(json.dumps({"sensor_corrections": [2.0]}))
     with pytest.raises(ValueError, match="sensor_corrections object"):
         SensorCorrection.for_parameters(str(params))
+
+
+def test_a_correction_the_fit_cannot_tell_from_none_is_not_applied():
+    """Within 2 of its stds of the nominal a fitted sensor knob is no correction (its
+    correction would act on every sample); beyond, it is applied as fitted."""
+    knobs = resolve(["sensor.gain", "sensor.rotation"])
+    coords = np.array([math.log(1.0175), math.log(1.05), 0.0, 0.0, -0.357, 2.0])
+    std = np.array([0.017, 0.001, 0.001, 0.001, 0.338, 0.01])
+    out = sensor_corrections(knobs, coords, 1.0 / FS, std)
+    assert out["sensor.gain.a_xp"] == 1.0 and out["sensor.rotation.pinion"] == 0.0
+    assert out["sensor.gain.a_yp"] == pytest.approx(1.05)
+    assert out["sensor.rotation.gear"] == pytest.approx(2.0)
+    assert sensor_corrections(knobs, coords, 1.0 / FS)["sensor.gain.a_xp"] == \
+        pytest.approx(1.0175)
