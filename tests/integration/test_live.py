@@ -347,8 +347,10 @@ def test_plant_killed_then_restarted_twin_goes_stale_and_resumes(tracker_factory
             with _proc(*plant_cmd, "--speedup", "8") as second:
                 assert second.wait(60) == 0, second.stderr.read()
             _wait(lambda: loop.blocks == blocks_before + 400, 10, "the second drive")
-            assert loop.restarts == 1
-            assert loop.rejected == 0 and loop.state == "stale_input"  # it left again
+            # it left again: the leave takes effect once the source is drained, a pass of
+            # the loop after the last block (on a loaded CI machine, not at once)
+            _wait(lambda: loop.state == "stale_input", 10, "stale_input after the second left")
+            assert loop.restarts == 1 and loop.rejected == 0 and loop.blocks == blocks_before + 400
         status_sub.close()
 
 
