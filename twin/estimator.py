@@ -141,6 +141,16 @@ class VirtualSensor(FilterLifecycle):
             tu.clearance_prior_m, 0.0, (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2,
             LN_MIN, PUBLISHED_LN_MAX)
         self._held_l_std = math.sqrt(2.0) * tu.max_position_std_m
+        self._nominal = {n: model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0
+                         for n in self.parameter_index}
+        """Each uncertain parameter's nominal value (SI; 1 for the gain, turns unused)."""
+        std = self.prior_std()
+        self._prior_parameters = {
+            n: ((0.0, float(std[i])) if n in ANGLE_PARAMETERS else lognormal_moments(
+                self._nominal[n], 0.0, float(std[i]) ** 2, -PARAMETER_LN_BOUND,
+                PARAMETER_LN_BOUND)) for n, i in self.parameter_index.items()}
+        """(value, std) of each uncertain parameter under its prior alone (closed forms, in
+        ``parameter_estimates``'s units): what is published while no data bounds them."""
         self.counters = FilterCounters()
         self.process_noise = ProcessNoise(tu, dim_x, self.parameter_index, self._consider)
         self.reset()
@@ -381,19 +391,8 @@ class VirtualSensor(FilterLifecycle):
         unscented transform of exp(theta) (through ``points``, the posterior's points)."""
         ukf = self.ukf
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P) if points is None else points
-        nominal = {n: self.model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0
-                   for n in self.parameter_index}
-        return parameter_moments(pts, self.parameter_index, nominal, ukf.Wm, ukf.Wc,
+        return parameter_moments(pts, self.parameter_index, self._nominal, ukf.Wm, ukf.Wc,
                                  PARAMETER_LN_BOUND, ANGLE_PARAMETERS)
-
-    def prior_parameter_estimates(self) -> dict[str, tuple[float, float]]:
-        """(value, std) of each uncertain parameter under its prior alone (closed forms, as
-        ``parameter_estimates``'s units): what is published while no data bounds them."""
-        std = self.prior_std()
-        return {n: ((0.0, float(std[i])) if n in ANGLE_PARAMETERS else lognormal_moments(
-                    self.model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0,
-                    0.0, float(std[i]) ** 2, -PARAMETER_LN_BOUND, PARAMETER_LN_BOUND))
-                for n, i in self.parameter_index.items()}
 
     def _derived(self, seg: np.ndarray, t_ns: int) -> np.ndarray:
         """Unscented transform of the model's outputs (and the clearance) through (x, P)."""
@@ -413,7 +412,7 @@ class VirtualSensor(FilterLifecycle):
         mean, std = np.append(mean, c[0]), np.append(std, c[1])
         self.last_estimate = estimate_record(
             t_ns, mean, std,
-            self.prior_parameter_estimates() if self._held else self.parameter_estimates(pts),
+            self._prior_parameters if self._held else self.parameter_estimates(pts),
             clearance_model_std_m=tu.clearance_model_std_m,
             center_distance_model_std_m=(self._held_l_std if self._held
                                          else tu.center_distance_model_std_m),

@@ -162,12 +162,14 @@ class RestartSettling:
 
 
 MISMATCH_WINDOW_S = 0.5
-"""The same bands while the filter's evidence has read not ``ok`` for half of this window's
-cycles, until it reads so for at most a tenth (``MismatchWindow``): a model that misses a
-force of the plant biases the clearance beyond any sigma it computes, and the twin, which
-cannot tell by how much, publishes what it knows without the data. 3500 rpm, truth 17 um,
-uncalibrated: accelerometers 5 % hot 46.2 +- 0.7 um, covered 32 %; one sample late 7.8 +-
-0.9 um, 0 %; gravity along +x 13.0 +- 0.3 um, 12 %; STE x1.25 20.8 +- 0.7 um, 8 %."""
+"""The bands of tooth rattle (``twin.estimator.RATTLE_HOLD_S``: the priors, and the points'
+spread bound on the centre distance) while the filter's evidence has read not ``ok`` for half
+of this window's cycles, until it reads so for at most a tenth (``MismatchWindow``): a model
+that misses a force of the plant biases the clearance beyond any sigma it computes, and the
+twin, which cannot tell by how much, publishes what it knows without the data. 3500 rpm,
+truth 17 um, uncalibrated: accelerometers 5 % hot 46.2 +- 0.7 um, covered 32 %; one sample
+late 7.8 +- 0.9 um, 0 %; gravity along +x 13.0 +- 0.3 um, 12 %; STE x1.25 20.8 +- 0.7 um,
+8 %."""
 
 
 class MismatchWindow:
