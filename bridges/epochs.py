@@ -11,8 +11,8 @@ epoch on the first whole second at least one second after everything logged befo
 epoch is also described by a metadata record ``gear_twin_epoch_<k>`` (MCAP) and a text entry
 on ``/epoch`` (Rerun), which give the offset, so that ``t_ns = log_time - offset_k``.
 
-:class:`EpochClock` finds the epochs in the loop's output batches: an accepted input (other
-than truth, as in the loop) whose time is not after the last accepted one of its stream can
+:class:`EpochClock` finds the epochs in the loop's output batches: an accepted input (truth
+included, as in the loop) whose time is not after the last accepted one of its stream can
 only be the first of a new epoch; an output stream (states, estimates, statuses) whose time
 goes back has moved on to the newest epoch.
 """
@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 
 from twin.loop import OutputBatch
-from twin.signals import AccelBlock, TruthState
+from twin.signals import AccelBlock
 
 __all__ = ["EPOCH_GAP_NS", "Epoch", "EpochClock", "EpochPart", "epoch_metadata_name"]
 
@@ -114,7 +114,7 @@ class EpochClock:
             kind = type(s)
             t = s.t0_ns if kind is AccelBlock else s.t_ns
             last = last_in.get(kind)
-            if last is not None and t <= last and kind is not TruthState:
+            if last is not None and t <= last:
                 if i > start:
                     part(cur).inputs.extend(ins[start:i])
                 self.max_log_ns = max_log

@@ -3,6 +3,7 @@ epochs kept apart on the timeline."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -24,7 +25,7 @@ from bridges.sources import McapSource
 from twin.loop import IterSource, OutputBatch, SourceEvent, TwinLoop
 from twin.model import build_model
 from twin.params import song2025
-from twin.signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, TwinState
+from twin.signals import ACCEL_CHANNELS, AccelBlock, SpeedSample, TruthState, TwinState
 from twin.simulation import static_equilibrium
 from twin.tracking import OpenLoopTracker
 
@@ -324,6 +325,13 @@ def test_epoch_clock_cuts_a_batch_at_the_restart():
     (p,) = clock.split(OutputBatch(inputs=[SpeedSample(1_000_000, 1.0)],
                                    states=[TwinState(60_000, *([0.0] * 13))]))
     assert p.epoch.index == 1 and len(clock.epochs) == 2
+    # a restart seen first on truth/state (the streams of a plant are separate keys): the
+    # truth sample belongs to the new epoch, and the speed after it does not start a third
+    truth = TruthState(0, 0.2003, 1e-5, 0.35, 1.5, 1e-4, 1e-4, 4e8)
+    clock.split(OutputBatch(inputs=[dataclasses.replace(truth, t_ns=3_000_000_000),
+                                    SpeedSample(3_000_000_000, 1.0)]))
+    (p,) = clock.split(OutputBatch(inputs=[truth, SpeedSample(0, 1.0)]))
+    assert p.epoch.index == 2 and p.batch.inputs == [truth, SpeedSample(0, 1.0)]
 
 
 def test_an_idle_writer_flushes_so_a_kill_loses_nothing_written(tmp_path):

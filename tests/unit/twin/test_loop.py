@@ -289,6 +289,30 @@ def test_stale_on_silence_and_leave_then_a_new_plant_starts_a_new_epoch(model, y
     assert loop.restarts == 2 and loop.state == LoopState.RUNNING and loop.rejected == 0
 
 
+def test_a_new_plant_whose_truth_comes_first_starts_the_epoch_and_loses_nothing(model, y0):
+    """A plant's streams are separate keys: after a leave, its truth state may arrive before
+    its speed. Whichever stream goes back first starts the new epoch, and nothing the new
+    plant sent is rejected."""
+    def truth(t_ns):
+        return TruthState(t_ns, 0.2003, 1e-5, 0.35, 1.5, 1e-4, 1e-4, 4e8)
+
+    tracker = RecordingTracker(model, y0)
+    loop = TwinLoop(tracker)
+    for x in _drive_items(3) + [truth(k * 1_000_000) for k in range(3)]:
+        loop.feed(x)
+    loop.process()
+    loop.feed(SourceEvent("leave"))
+    loop.settle(drained=True)
+    assert loop.state == LoopState.STALE and loop.restarts == 0
+    loop.feed(truth(0))  # the new plant's clock, seen first on truth/state
+    assert loop.restarts == 1 and loop.rejected == 0
+    for x in _drive_items(3):
+        loop.feed(x)
+    loop.process()
+    assert loop.restarts == 1 and loop.rejected == 0 and loop.state == LoopState.RUNNING
+    assert loop.blocks == 6
+
+
 def test_status_and_summary_report_counts_pace_and_truth(model, y0):
     items = _drive_items(10)
     truth = [TruthState(k * 1_000_000, 0.2003, 1e-5, 0.35, 1.5, 1e-4, 1e-4, 4e8)
