@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from .heap import frozen_heap
 from .ports import Source
 from .signals import LoopState, Status
 
@@ -51,7 +52,16 @@ def run_loop(loop: TwinLoop, source: Source, *, should_stop: Callable[[], bool] 
              stop_when_exhausted: bool = True,
              on_status: Callable[[Status], None] | None = None) -> LoopSummary:
     """Poll ``source``, process, report, until it is exhausted or ``should_stop()``; the
-    last status is ``stopped``, and everything is flushed to the sinks even on an error."""
+    last status is ``stopped``, and everything is flushed to the sinks even on an error.
+    The objects alive at the start are kept out of the cyclic collector's scans
+    (:func:`twin.heap.frozen_heap`): a full collection over them stalled every thread."""
+    with frozen_heap():
+        return _pump(loop, source, should_stop, stop_when_exhausted, on_status)
+
+
+def _pump(loop: TwinLoop, source: Source, should_stop: Callable[[], bool] | None,
+          stop_when_exhausted: bool, on_status: Callable[[Status], None] | None
+          ) -> LoopSummary:
     try:
         while True:
             now = loop.clock()
