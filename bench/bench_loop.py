@@ -10,7 +10,9 @@ twin runs (decode, ordering, segments, tracker, sinks) and prints, measured in t
   latency p50 / p99:           wall time from an accelerometer block's arrival to the moment
                                the loop hands the block's last output (the UKF's estimate,
                                the open loop's state) to its sinks, with the drive paced at
-                               real time as live (``--latency-seconds``; 0 skips it);
+                               real time as live (``--latency-seconds``; 0 skips it),
+                               over the whole paced run and without its first second
+                               (``STARTUP_S``: the start-up's backlog);
 
 and, once before and once after, the fixed yardstick of bench/yardstick.py: figures from
 machines or runs compare only as ratios to it. First the speed-up of one compiled propagation
@@ -54,6 +56,11 @@ from twin.simulation import static_equilibrium  # noqa: E402
 from twin.tracking import OpenLoopTracker  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+STARTUP_S = 1.0
+"""The latency is also given without the blocks of the first second of data: a reset's
+start-up (``EstimatorTuning.startup_s``, 0.3 s on Merwe's points and the halved step) costs
+about three times a settled cycle, so a short paced run's p99 is its backlog, which a
+settled twin no longer carries."""
 RECORDINGS = {1000.0: ROOT / "recordings" / "constant_1000rpm_10um.mcap",
               3500.0: ROOT / "recordings" / "constant_3500rpm_20um.mcap"}
 
@@ -144,9 +151,10 @@ class OutputClock:
         pass
 
 
-def latencies_s(arrivals: dict[int, float], handed: list[tuple[int, float]]) -> np.ndarray:
-    """Per block: the hand-over time of its last output (in (previous end, end]) minus its
-    arrival."""
+def latencies_s(arrivals: dict[int, float], handed: list[tuple[int, float]],
+                after_s: float = 0.0) -> np.ndarray:
+    """Per block ending more than ``after_s`` of data time after the first block's end: the
+    hand-over time of its last output (in (previous end, end]) minus its arrival."""
     ends = np.array(sorted(arrivals), dtype=np.int64)
     if ends.size == 0 or not handed:
         return np.empty(0)
@@ -156,7 +164,7 @@ def latencies_s(arrivals: dict[int, float], handed: list[tuple[int, float]]) -> 
         if i < ends.size:
             last[i] = w if np.isnan(last[i]) else max(last[i], w)
     arr = np.array([arrivals[int(e)] for e in ends])
-    ok = ~np.isnan(last)
+    ok = ~np.isnan(last) & (ends > ends[0] + after_s * 1e9)
     return last[ok] - arr[ok]
 
 
@@ -175,7 +183,8 @@ def run_once(kind: str, msgs: list, out_dir: str, tag: str, sinks_on: bool, *,
     for s in sinks:
         s.close()
     wall = time.perf_counter() - t0
-    return summary, wall, latencies_s(source.arrivals, clock.handed)
+    return summary, wall, [latencies_s(source.arrivals, clock.handed, after)
+                           for after in (0.0, STARTUP_S)]
 
 
 def warm_messages(msgs: list) -> list:
@@ -255,10 +264,15 @@ def bench_config(rpm, kind, sinks_on, msgs, args) -> str:
         lat = ""
         if args.latency_seconds > 0:
             lat_msgs = drive_cut(msgs, args.latency_seconds)
-            _, _, ls = run_once(kind, lat_msgs, d, kind + "_paced", sinks_on, paced=True)
+            _, _, (ls, steady) = run_once(kind, lat_msgs, d, kind + "_paced", sinks_on,
+                                          paced=True)
             if ls.size:
                 lat = (f"; latency p50 {np.percentile(ls, 50) * 1e3:.1f} ms p99 "
                        f"{np.percentile(ls, 99) * 1e3:.1f} ms ({ls.size} blocks, paced)")
+            if steady.size:
+                lat += (f", after the first {STARTUP_S:g} s p50 "
+                        f"{np.percentile(steady, 50) * 1e3:.1f} ms p99 "
+                        f"{np.percentile(steady, 99) * 1e3:.1f} ms")
     th = f"kernel threads {parallel_kernels.threads()}" if kind == "ukf" else "-" * 16
     return (f"{rpm:>5g} rpm {kind:>9} sinks {'on ' if sinks_on else 'off'} {th}: "
             f"end-to-end x{s.duration_s / wall:.2f}, tracker "
