@@ -179,10 +179,12 @@ class TwinLoop(CountersView):
             else:
                 self.reject(key, "time_jump", f"t = {sample_time_ns(suspect)} ns, an outlier")
         last = self.epoch.times.last.get(key)
-        if last is not None and t <= last and self._await_epoch:
+        if last is not None and t < last and self._await_epoch:
             # After a leave or a silence: a new (or restarted) plant's clock starts again. Any
             # stream may be the first to say so; the streams of one plant need not arrive in
-            # the order it published them (its truth state has come before its speed).
+            # the order it published them (its truth state has come before its speed). The
+            # last message again (a publisher re-sending it on reconnect) is a duplicate: it
+            # must not reset what the tracker learnt.
             self._restart(now, f"data time went back on {key} after the plant left or fell "
                                "silent")
         elif self.epoch.times.far(key, t):

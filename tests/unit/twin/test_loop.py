@@ -313,6 +313,28 @@ def test_a_new_plant_whose_truth_comes_first_starts_the_epoch_and_loses_nothing(
     assert loop.blocks == 6
 
 
+def test_the_last_message_again_after_a_silence_is_a_duplicate_not_a_new_plant(model, y0):
+    clock = FakeClock()
+    tracker = RecordingTracker(model, y0)
+    loop = TwinLoop(tracker, config=LoopConfig(stale_after_s=1.0), clock=clock)
+    items = _drive_items(4)
+    first = items[:items.index(next(x for x in items if isinstance(x, AccelBlock))) + 1]
+    for x in first:
+        loop.feed(x)
+    loop.process()
+    clock.t += 1.5
+    loop.tick()
+    assert loop.state == LoopState.STALE
+    resets = tracker.resets
+    loop.feed(first[-2])  # re-sent on reconnect: the same time again
+    assert loop.restarts == 0 and tracker.resets == resets
+    assert loop.rejected_by_reason == {"duplicate": 1}
+    for x in items[len(first):]:  # the same plant goes on
+        loop.feed(x)
+    loop.process()
+    assert loop.restarts == 0 and loop.state == LoopState.RUNNING and loop.blocks == 4
+
+
 def test_status_and_summary_report_counts_pace_and_truth(model, y0):
     items = _drive_items(10)
     truth = [TruthState(k * 1_000_000, 0.2003, 1e-5, 0.35, 1.5, 1e-4, 1e-4, 4e8)
