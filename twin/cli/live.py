@@ -104,18 +104,25 @@ def make_tracker(params: SystemParams, estimator: str):
 
 def warm_up(tracker, params: SystemParams) -> None:
     """Compile the tracker's kernels before data arrives (numba compiles on first call, which
-    would otherwise show as seconds of lag), then start it afresh."""
+    would otherwise show as seconds of lag), then start it afresh. The segments come through
+    the loop's own input path (:class:`twin.inputs.DriveInputs`), so that its compiled torque
+    stencil is ready too: left to the first block, it made a twin on a cold cache 1.5 s late
+    (``twin demo`` on a fresh clone read ``behind``)."""
     import numpy as np
 
-    from twin.drives import RPM_TO_RAD_S
-    from twin.layout import make_segments
+    from twin.inputs import DriveInputs
+    from twin.signals import SpeedSample, TorqueSample
 
     lo = params.loads
-    w = lo.speed_rpm * RPM_TO_RAD_S
-    t_in, t_load = lo.input_torque_mean_Nm, lo.load_torque_mean_Nm
-    segs = make_segments(1e-4, np.arange(20) * w * 1e-4, w, w, t_in, t_in, t_load, t_load)
-    acc = np.full((20, 4), np.nan)
-    tracker.process(segs, np.arange(1, 21, dtype=np.int64) * 100_000, acc)
+    inputs = DriveInputs()
+    for k in range(8):  # 1 kHz, enough for the six-point stencil
+        t_ns = k * 1_000_000
+        inputs.add(SpeedSample(t_ns, lo.speed_rpm))
+        inputs.add(TorqueSample(t_ns, lo.input_torque_mean_Nm, lo.load_torque_mean_Nm))
+    # a block in the middle of the samples: the stencil uses none beyond the block's end
+    start_ns = 3_000_000
+    times = start_ns + np.arange(1, 21, dtype=np.int64) * 100_000
+    tracker.process(inputs.segments(start_ns, times), times, np.full((20, 4), np.nan))
     tracker.reset()
 
 

@@ -143,3 +143,42 @@ print(checked, wrong)
     assert out.returncode == 0, out.stderr
     checked, wrong = out.stdout.split(" ", 1)
     assert int(checked) >= 20 and wrong.strip() == "[]", out.stdout
+
+
+def test_the_live_warm_up_compiles_every_kernel_a_block_needs():
+    """A live twin compiles before it says it is ready (``twin.cli.live.warm_up``); a kernel
+    left to the first block made a twin on a cold cache fall 1.5 s behind its plant. After
+    the warm-up, real blocks through the loop compile nothing more."""
+    code = """
+import importlib, pkgutil, sys
+import twin
+from numba.core.registry import CPUDispatcher
+from bridges.sources import McapSource, decode_input
+from twin.cli.live import make_tracker, warm_up
+from twin.loop import IterSource, TwinLoop
+from twin.params import song2025
+
+def compiled():
+    out = {}
+    for m in [m.name for m in pkgutil.iter_modules(twin.__path__, 'twin.')]:
+        mod = importlib.import_module(m)
+        for attr, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher):
+                out[f'{m}.{attr}'] = len(obj.signatures)
+    return out
+
+params = song2025()
+tracker = make_tracker(params, 'ukf')
+warm_up(tracker, params)
+before = compiled()
+msgs = [m for m in McapSource('recordings/constant_1000rpm_10um.mcap')._msgs
+        if m.log_time_ns <= 60_000_000]
+s = TwinLoop(tracker).run(IterSource(decode_input(m.topic.lstrip('/'), m.payload)
+                                     for m in msgs))
+after = compiled()
+print(s.blocks, sorted(k for k in after if after[k] != before.get(k, 0)))
+"""
+    out = run_python(code, timeout=600.0)
+    assert out.returncode == 0, out.stderr
+    blocks, new = out.stdout.strip().split(" ", 1)
+    assert int(blocks) >= 5 and new == "[]", out.stdout
