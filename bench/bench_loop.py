@@ -194,8 +194,9 @@ def warm_messages(msgs: list) -> list:
     return warm
 
 
-def one_cycle_inputs(n_pts: int, k: int | None = None):
-    """A cycle's kernel inputs from the UKF's own sigma points at start (k: the tuning's
+def one_cycle_inputs(kind: str, k: int | None = None):
+    """A cycle's kernel inputs from the UKF's own sigma points at start, of the filter with
+    the ``kind`` of points ("simplex", settled; "merwe", the start-up's) (k: the tuning's
     samples per cycle)."""
     from twin.estimator import I_THETA, VirtualSensor
     from twin.model import NSEG
@@ -204,7 +205,6 @@ def one_cycle_inputs(n_pts: int, k: int | None = None):
     p = song2025()
     lo = p.loads
     vs = VirtualSensor.from_params(p, lo.input_torque_mean_Nm, lo.load_torque_mean_Nm)
-    kind = "simplex" if n_pts == vs.dim_x + 1 else "merwe"
     ukf = vs._filters[kind]
     sig = ukf.points_fn.base.sigma_points(vs.ukf.x, vs.ukf.P)
     w = lo.speed_rpm * np.pi / 30.0
@@ -228,8 +228,8 @@ def time_propagation(repeats: int) -> list[str]:
     lines = []
     keep = parallel_kernels.threads(), parallel_kernels.scheme()
     try:
-        for n_pts in (15, 29):
-            kind, args = one_cycle_inputs(n_pts)
+        for kind in ("simplex", "merwe"):
+            kind, args = one_cycle_inputs(kind)
             n = args[0].shape[0]
             res = {}
             for label, th, sch in (("serial", 1, "threads"), ("2 threads", 2, "threads"),
