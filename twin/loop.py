@@ -250,6 +250,7 @@ class TwinLoop(CountersView):
         log.warning("new epoch: %s; tracker reset", why)
         self.counters.restarts += 1
         self.tracker.reset()
+        self._truths.clear()  # another plant's: never the truth of this epoch's estimates
         self.epoch = Epoch(int(self.cfg.max_time_jump_s * 1e9))
         self.state = LoopState.WAITING
         for item in suspects:

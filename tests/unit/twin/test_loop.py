@@ -293,12 +293,14 @@ def test_a_new_plant_whose_truth_comes_first_starts_the_epoch_and_loses_nothing(
     """A plant's streams are separate keys: after a leave, its truth state may arrive before
     its speed. Whichever stream goes back first starts the new epoch, and nothing the new
     plant sent is rejected."""
-    def truth(t_ns):
-        return TruthState(t_ns, 0.2003, 1e-5, 0.35, 1.5, 1e-4, 1e-4, 4e8)
+    def truth(t_ns, clearance_m=1e-5):
+        return TruthState(t_ns, 0.2003, clearance_m, 0.35, 1.5, 1e-4, 1e-4, 4e8)
 
     tracker = RecordingTracker(model, y0)
     loop = TwinLoop(tracker)
-    for x in _drive_items(3) + [truth(k * 1_000_000) for k in range(3)]:
+    # the first plant's truth at the very times the second's states will have
+    old = [truth(k * ROWS * PERIOD, 3e-5) for k in range(1, 4)]
+    for x in _drive_items(3) + old:
         loop.feed(x)
     loop.process()
     loop.feed(SourceEvent("leave"))
@@ -311,6 +313,8 @@ def test_a_new_plant_whose_truth_comes_first_starts_the_epoch_and_loses_nothing(
     loop.process()
     assert loop.restarts == 1 and loop.rejected == 0 and loop.state == LoopState.RUNNING
     assert loop.blocks == 6
+    # the summary scores the second plant's estimates against its own truth only
+    assert loop.summary().truth == truth(0)
 
 
 def test_the_last_message_again_after_a_silence_is_a_duplicate_not_a_new_plant(model, y0):
