@@ -219,7 +219,7 @@ def one_cycle_inputs(kind: str, k: int | None = None):
     args = (ys, vs.constants_of(sig), vs.clearances_of(sig[:, I_THETA]), segs, m.comp_p,
             m.comp_g, tu.sigma_max_step_s, vs.state.copy(), m.P, vs.clearance_m,
             tu.reference_max_step_s, np.empty((sig.shape[0], k, 4)))
-    return kind, args
+    return args
 
 
 def time_propagation(repeats: int) -> list[str]:
@@ -229,7 +229,7 @@ def time_propagation(repeats: int) -> list[str]:
     keep = parallel_kernels.threads(), parallel_kernels.scheme()
     try:
         for kind in ("simplex", "merwe"):
-            kind, args = one_cycle_inputs(kind)
+            args = one_cycle_inputs(kind)
             n = args[0].shape[0]
             res = {}
             for label, th, sch in (("serial", 1, "threads"), ("2 threads", 2, "threads"),

@@ -56,35 +56,29 @@ def run_loop(loop: TwinLoop, source: Source, *, should_stop: Callable[[], bool] 
     The objects alive at the start are kept out of the cyclic collector's scans
     (:func:`twin.heap.frozen_heap`): a full collection over them stalled every thread."""
     with frozen_heap():
-        return _pump(loop, source, should_stop, stop_when_exhausted, on_status)
-
-
-def _pump(loop: TwinLoop, source: Source, should_stop: Callable[[], bool] | None,
-          stop_when_exhausted: bool, on_status: Callable[[Status], None] | None
-          ) -> LoopSummary:
-    try:
-        while True:
-            now = loop.clock()
-            got = poll(loop, source, now)
-            exhausted = source.exhausted
-            loop.shed()
-            did = loop.process(now, final=exhausted and not got)
-            # a plant's leave takes effect once the source was polled empty
-            loop.settle(now, drained=got == 0)
-            st = loop.tick(now)
-            if on_status is not None and st is not None:
-                on_status(st)
-            if exhausted and not got and not loop.epoch.pending and stop_when_exhausted:
-                break
-            if should_stop is not None and should_stop():
-                break
-            if not got and not did:
-                time.sleep(loop.cfg.idle_sleep_s)
-    finally:
-        loop.process(loop.clock(), final=True)
-        final = loop.status(state=LoopState.STOPPED)
-        loop.outbox.batch.statuses.append(final)
-        if on_status is not None:
-            on_status(final)
-        loop.flush()
-    return loop.summary(state=LoopState.STOPPED)
+        try:
+            while True:
+                now = loop.clock()
+                got = poll(loop, source, now)
+                exhausted = source.exhausted
+                loop.shed()
+                did = loop.process(now, final=exhausted and not got)
+                # a plant's leave takes effect once the source was polled empty
+                loop.settle(now, drained=got == 0)
+                st = loop.tick(now)
+                if on_status is not None and st is not None:
+                    on_status(st)
+                if exhausted and not got and not loop.epoch.pending and stop_when_exhausted:
+                    break
+                if should_stop is not None and should_stop():
+                    break
+                if not got and not did:
+                    time.sleep(loop.cfg.idle_sleep_s)
+        finally:
+            loop.process(loop.clock(), final=True)
+            final = loop.status(state=LoopState.STOPPED)
+            loop.outbox.batch.statuses.append(final)
+            if on_status is not None:
+                on_status(final)
+            loop.flush()
+        return loop.summary(state=LoopState.STOPPED)
