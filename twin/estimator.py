@@ -236,6 +236,21 @@ class VirtualSensor(FilterLifecycle):
     def points_kind(self) -> str:
         return next(k for k, f in self._filters.items() if f is self.ukf)
 
+    def _points_for_cycle(self) -> str:
+        """The start-up's points, then the settled ones; Merwe's while the clearance's own
+        posterior is wide, with hysteresis (``EstimatorTuning.wide_sigma_points``). Not in
+        rattle: there the clearance published is its prior, and the points' set changes
+        nothing but the cost."""
+        tu = self.tuning
+        if self._starting:
+            return tu.startup_sigma_points
+        if tu.wide_clearance_ln_std <= 0.0 or self._rattle_left:
+            return tu.sigma_points
+        on_wide = self.ukf is self._filters[tu.wide_sigma_points]
+        limit = tu.narrow_clearance_ln_std if on_wide else tu.wide_clearance_ln_std
+        wide = math.sqrt(max(float(self.ukf.P[I_THETA, I_THETA]), 0.0)) > limit
+        return tu.wide_sigma_points if wide else tu.sigma_points
+
     def _contract(self, points: np.ndarray) -> None:
         """Bound the propagated points' spread (``estimator_safety.contract_points``)."""
         ukf = self.ukf
@@ -342,7 +357,9 @@ class VirtualSensor(FilterLifecycle):
         tu, cnt = self.tuning, self.counters
         if 0 < tu.restart_after_recoveries <= self.streak.count:
             self._restart(segs[0])
-        self._use_points(tu.startup_sigma_points if self._starting else tu.sigma_points)
+        self._use_points(self._points_for_cycle())
+        cnt.wide_point_cycles += not self._starting and self.ukf is not self._filters[
+            tu.sigma_points]
         t0 = time.perf_counter()
         predicted = self._predict(segs)
         t1 = time.perf_counter()

@@ -120,6 +120,8 @@ class FilterCounters:
     """Predictions without the reference's correction (its shift out of bounds)."""
     fine_step_cycles: int = 0
     """Predictions on the halved sigma-point step (``twin.step_control``)."""
+    wide_point_cycles: int = 0
+    """Settled predictions on ``EstimatorTuning.wide_sigma_points`` (a wide posterior)."""
     predict_wall_s: float = 0.0
     update_wall_s: float = 0.0
 

@@ -57,6 +57,26 @@ class EstimatorTuning:
     the first updates astray; Merwe's symmetric points do not."""
     startup_s: float = 0.3
     """Data time after a reset on ``startup_sigma_points``."""
+    wide_sigma_points: str = "merwe"
+    """Settled points while the clearance's posterior is wide (``wide_clearance_ln_std``).
+    The simplex's n + 1 equal-weight points lie sqrt(n) = 4 std out (rms) from the mean; a
+    noisier or less informative sensor widens the posterior of ln c and of the Hertz
+    constant along their confounding ridge, and over 4 std its curvature biases the mean
+    while the std stays small. With the plant equal to the model (truth 17 um, 4 s), on the
+    simplex: 2-sigma coverage of the clearance 96-100 / 84-91 / 68-94 / 40-88 % at 3500 rpm
+    with a 1.0 / 1.5 / 2.0 / 3.0 m/s^2 sensor, and 85 / 37 / 17 % at 1000 rpm with 0.3 /
+    0.5 / 1.0 m/s^2, with health ``ok`` for 4-83 % of the estimates while off; on Merwe's
+    points (alpha 0.5: 2 std out) 99-100 % in every one, 17.02 +- 0.35 um at 1000 rpm and
+    1.0 m/s^2. They cost twice the points' propagation."""
+    wide_clearance_ln_std: float = 0.0065
+    """Own std of ln c (the relative std of the clearance, without its model error) above
+    which the settled filter moves to ``wide_sigma_points`` (0: never). Measured on the
+    simplex: 0.0027 / 0.0046 / 0.0058 at 3500 rpm and 0.1 / 0.3 / 0.5 m/s^2 and 0.0047 at
+    1000 rpm and 0.1 m/s^2, all covered; 0.0077 and up in the cases above."""
+    narrow_clearance_ln_std: float = 0.0055
+    """Own std of ln c below which it moves back to ``sigma_points``. Merwe's points give a
+    larger std than the simplex for the same data (0.0051 against 0.0047 at 1000 rpm), so
+    this sits between that and ``wide_clearance_ln_std``: no switching back and forth."""
     startup_noise_inflation: float = 1e4
     """Factor on R at a reset, decaying geometrically to 1 over ``startup_s`` (a tempered
     start: the first updates, while the prior is far wider than the unscented linearisation
@@ -236,7 +256,7 @@ class EstimatorTuning:
     accel_limit_m_per_s2: float = 2e4
 
     def __post_init__(self) -> None:
-        for name in ("sigma_points", "startup_sigma_points"):
+        for name in ("sigma_points", "startup_sigma_points", "wide_sigma_points"):
             if getattr(self, name) not in ("simplex", "merwe"):
                 raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
                                      "allowed simplex, merwe")
@@ -255,6 +275,9 @@ class EstimatorTuning:
         v = self.restart_after_recoveries
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise ParameterError(f"restart_after_recoveries must be an integer >= 0, got {v!r}")
+        _check("wide_clearance_ln_std", self.wide_clearance_ln_std, 0.0, 1.0, lo_open=False)
+        _check("narrow_clearance_ln_std", self.narrow_clearance_ln_std, 0.0,
+               self.wide_clearance_ln_std or 1.0, lo_open=False, hi_open=False)
         _check("merwe_alpha", self.merwe_alpha, 0.0, 1.0, hi_open=False)
         _check("merwe_beta", self.merwe_beta, 0.0, 10.0, lo_open=False)
         _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)

@@ -446,6 +446,43 @@ def test_noisier_sensor_than_assumed_keeps_coverage(noise_cases):
     assert s[1.0]["l_rms"] < 0.1e-6
 
 
+def test_a_wide_posterior_moves_to_symmetric_points_and_keeps_coverage(model):
+    """At 1000 rpm a 0.5 m/s^2 sensor leaves the clearance's posterior wide (its own ln std
+    about 0.01): the simplex, whose points lie 4 std out, then biases it by 0.4-0.6 um at a
+    0.24 um sigma, 16-30 % covered with health ``ok``. The settled filter moves to Merwe's
+    points there (EstimatorTuning.wide_sigma_points) and is covered again."""
+    for seed in (0, 1):
+        est, ests, truth = run_plant(model, 17e-6, 1000.0, 2.5, noise_m_per_s2=0.5, seed=seed)
+        s = score(ests, truth, 17e-6, 1.0)
+        assert est.counters.wide_point_cycles > 150
+        assert s["c_cov"] >= 0.95 and s["l_cov"] >= 0.9, s
+        assert s["c_err"] < 0.3e-6, s
+        simplex = EstimatorTuning(wide_clearance_ln_std=0.0)
+        est, ests, truth = run_plant(model, 17e-6, 1000.0, 2.5, tuning=simplex,
+                                     noise_m_per_s2=0.5, seed=seed)
+        assert est.counters.wide_point_cycles == 0
+        assert score(ests, truth, 17e-6, 1.0)["c_cov"] < 0.6
+
+
+def test_a_narrow_posterior_stays_on_the_simplex(converged):
+    """The nominal case (1000 rpm, 0.1 m/s^2) is on the simplex once settled, and the
+    switch has hysteresis: a posterior between the two bounds keeps the set it is on."""
+    est = copy.deepcopy(converged[0])
+    tu = est.tuning
+    assert est.points_kind == tu.sigma_points  # settled: back on the simplex
+    between = 0.5 * (tu.wide_clearance_ln_std + tu.narrow_clearance_ln_std)
+    est.ukf.P[I_THETA, I_THETA] = between ** 2
+    assert est._points_for_cycle() == tu.sigma_points
+    est._use_points(tu.wide_sigma_points)
+    assert est._points_for_cycle() == tu.wide_sigma_points
+    est.ukf.P[I_THETA, I_THETA] = (0.9 * tu.narrow_clearance_ln_std) ** 2
+    assert est._points_for_cycle() == tu.sigma_points
+    est.ukf.P[I_THETA, I_THETA] = (1.1 * tu.wide_clearance_ln_std) ** 2
+    assert est._points_for_cycle() == tu.wide_sigma_points
+    est._rattle_left = 3  # in rattle the clearance published is its prior: the cheap set
+    assert est._points_for_cycle() == tu.sigma_points
+
+
 def test_reinflation_covers_the_clearance_and_the_parameters(converged):
     """A recovery widens every state, the clearance and the parameters too (capped at their
     priors), so that the published sigma says the estimate is no longer trusted."""
@@ -526,7 +563,7 @@ def test_the_sensors_turns_are_estimated_not_blamed_on_the_clearance(model):
 
 def test_a_hot_accelerometer_is_not_ok_when_the_gain_is_not_estimated(model):
     """Accelerometers 5 % hot with the gain fixed (the default): no state explains it. The
-    filter either settles 3-5 um off with a 100-fold noise estimate, its NIS ratio near 1
+    filter either settles 1.5-5 um off with a 100-fold noise estimate, its NIS ratio near 1
     but its residual coloured (``ResidualWhiteness``: ``degraded``), or, since the start-up
     runs on the halved step throughout, keeps recovering and restarting (21-25 um, with a
     std of 0.4-7 um). Either way no estimate after the first second reads ``ok``, and what
@@ -536,7 +573,8 @@ def test_a_hot_accelerometer_is_not_ok_when_the_gain_is_not_estimated(model):
                                  sensor=SensorModel(gain=(1.05,) * 4))
     late = [x for x in ests if x.t_ns >= 1.0e9]
     assert all(x.health != "ok" for x in late)
-    assert abs(est.clearance_m - 17e-6) > 2e-6  # the filter's own mean is off
+    own_std = est.clearance_m * math.sqrt(est.ukf.P[I_THETA, I_THETA])
+    assert abs(est.clearance_m - 17e-6) > max(1e-6, 2 * own_std)  # its own mean is off
     assert est.mismatch.lost
     covered = [abs(x.bearing_clearance_m - 17e-6) <= 2 * x.bearing_clearance_std_m
                for x in late]

@@ -269,7 +269,8 @@ def test_filterpy_internals_are_never_written(model, monkeypatch):
     never filterpy's private fields."""
     monkeypatch.setattr(estimator_module, "BatchedUKF", _GuardedUKF)
     _GuardedUKF.written = set()
-    tuning = EstimatorTuning(startup_s=0.004, presettle_s=0.0)
+    # (the settled set stays the simplex however wide the posterior of 120 random samples)
+    tuning = EstimatorTuning(startup_s=0.004, presettle_s=0.0, wide_clearance_ln_std=0.0)
     est = VirtualSensor.from_params(song2025(), 300.0, 300.0, model=model, tuning=tuning)
     assert est.points_kind == "simplex"
     segs, _ = segment_table(Drive.from_params(song2025(), speed_rpm=1000.0), 0.0, 120, DT, 0.0)
@@ -288,6 +289,11 @@ def test_tuning_is_validated_and_lives_apart_from_the_parameters():
         EstimatorTuning(sigma_points="julier")
     with pytest.raises(ParameterError, match="update_every_samples"):
         EstimatorTuning(update_every_samples=0)
+    with pytest.raises(ParameterError, match="wide_sigma_points"):
+        EstimatorTuning(wide_sigma_points="julier")
+    with pytest.raises(ParameterError, match="narrow_clearance_ln_std"):
+        EstimatorTuning(narrow_clearance_ln_std=0.01)  # above the bound to go wide
+    EstimatorTuning(wide_clearance_ln_std=0.0, narrow_clearance_ln_std=0.01)  # never wide
     with pytest.raises(ParameterError, match="hertz_constant"):
         EstimatorTuning(hertz_constant="guess")
     with pytest.raises(ParameterError, match="support_stiffness_ln_std"):
