@@ -237,19 +237,14 @@ class VirtualSensor(FilterLifecycle):
         return next(k for k, f in self._filters.items() if f is self.ukf)
 
     def _points_for_cycle(self) -> str:
-        """The start-up's points, then the settled ones; Merwe's while the clearance's own
-        posterior is wide, with hysteresis (``EstimatorTuning.wide_sigma_points``). Not in
-        rattle: there the clearance published is its prior, and the points' set changes
-        nothing but the cost."""
+        """The start-up's points, then the settled ones for the clearance's own posterior
+        (``EstimatorTuning.settled_points``); in rattle the cheap set, since the clearance
+        published there is its prior."""
         tu = self.tuning
-        if self._starting:
-            return tu.startup_sigma_points
-        if tu.wide_clearance_ln_std <= 0.0 or self._rattle_left:
-            return tu.sigma_points
-        on_wide = self.ukf is self._filters[tu.wide_sigma_points]
-        limit = tu.narrow_clearance_ln_std if on_wide else tu.wide_clearance_ln_std
-        wide = math.sqrt(max(float(self.ukf.P[I_THETA, I_THETA]), 0.0)) > limit
-        return tu.wide_sigma_points if wide else tu.sigma_points
+        if self._starting or self._rattle_left:
+            return tu.startup_sigma_points if self._starting else tu.sigma_points
+        return tu.settled_points(math.sqrt(max(float(self.ukf.P[I_THETA, I_THETA]), 0.0)),
+                                 self.ukf is self._filters[tu.wide_sigma_points])
 
     def _contract(self, points: np.ndarray) -> None:
         """Bound the propagated points' spread (``estimator_safety.contract_points``)."""

@@ -255,6 +255,14 @@ class EstimatorTuning:
     restart above it was 1.2 um off at a 0.2 um sigma 0.7 s later."""
     accel_limit_m_per_s2: float = 2e4
 
+    def settled_points(self, clearance_ln_std: float, on_wide: bool) -> str:
+        """The settled point set for the clearance's own std of ln c, with hysteresis
+        (``on_wide``: the filter is on ``wide_sigma_points`` now)."""
+        if self.wide_clearance_ln_std <= 0.0:
+            return self.sigma_points
+        limit = self.narrow_clearance_ln_std if on_wide else self.wide_clearance_ln_std
+        return self.wide_sigma_points if clearance_ln_std > limit else self.sigma_points
+
     def __post_init__(self) -> None:
         for name in ("sigma_points", "startup_sigma_points", "wide_sigma_points"):
             if getattr(self, name) not in ("simplex", "merwe"):
