@@ -4,10 +4,10 @@ State: the model's coordinates x_p, y_p, x_g, y_g, s and their rates, scaled to 
 ``position_scale_m`` and ``velocity_scale_m_per_s``; theta = ln(c / c_prior) of the driving
 bearing's clearance c; then ln(value / nominal) of each uncertain parameter that is not
 ``fixed`` (``EstimatorTuning``: the bearing's Hertz constant K_b, the driven support's
-stiffness, the mesh damping). Logarithms keep every sigma point's value positive and make a
-random walk relative. ``consider`` parameters are never updated (Schmidt): their prior
-uncertainty widens the clearance's instead of biasing it. The rigid rotation is prescribed by
-the speed stream.
+stiffness, the mesh damping, the STE amplitude). Logarithms keep every sigma point's value
+positive and make a random walk relative. ``consider`` parameters are never updated
+(Schmidt): their prior uncertainty widens the clearance's instead of biasing it. The rigid
+rotation is prescribed by the speed stream.
 
 Cycle: about every ``update_every_samples`` samples one predict crosses them all (every
 sigma point in one compiled call, ``parallel_kernels.propagate_points``, process noise added
@@ -62,7 +62,7 @@ from .estimator_update import (
     stacked_log_likelihood,
     tempering,
 )
-from .model import CM, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
+from .model import CM, EA, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
 from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
 from .simulation import static_equilibrium
@@ -82,15 +82,14 @@ RATTLE_HOLD_S = 0.5
 """For this long after a cycle the model could not predict (tooth rattle: the reference's
 correction skipped), the twin publishes what no data bounds: the clearance's prior (10 +-
 10 um, as a lognormal 16.5 +- 21.7 um) and, added to the centre distance's std as its model
-error, the bound on the points' spread (sqrt 2 x ``max_position_std_m``, 71 um); health is
-``degraded``. At 6000 rpm (plant equal to the model, truth 17 um) three cycles in four are
-skipped, and the filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at a 1-2 um
-std) were covered 0 % and 18 % of the time. Chaos is intermittently predictable, so the
-calm cycles between count too. The filter itself keeps learning: holding the clearance at
-its prior let the points' clearances span 0.2-500 um and threw the centre distance
-millimetres off."""
+error, ``EstimatorTuning.held_center_distance_std_m`` (85 um); health is ``degraded``. At
+6000 rpm (plant equal to the model, truth 17 um) three cycles in four are skipped, and the
+filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at a 1-2 um std) were
+covered 0 % and 18 % of the time. Chaos is intermittently predictable, so the calm cycles
+between count too. The filter itself keeps learning: holding the clearance at its prior let
+the points' clearances span 0.2-500 um and threw the centre distance millimetres off."""
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
-                     "mesh_damping": (CM,)}
+                     "mesh_damping": (CM,), "ste_amplitude": (EA,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
 states act on the predicted samples instead (``twin.estimator_sensor``)."""
 
@@ -140,7 +139,6 @@ class VirtualSensor(FilterLifecycle):
         self._prior_clearance = lognormal_moments(
             tu.clearance_prior_m, 0.0, (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2,
             LN_MIN, PUBLISHED_LN_MAX)
-        self._held_l_std = math.sqrt(2.0) * tu.max_position_std_m
         self._nominal = {n: model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0
                          for n in self.parameter_index}
         """Each uncertain parameter's nominal value (SI; 1 for the gain, turns unused)."""
@@ -237,9 +235,8 @@ class VirtualSensor(FilterLifecycle):
         return next(k for k, f in self._filters.items() if f is self.ukf)
 
     def _points_for_cycle(self) -> str:
-        """The start-up's points, then the settled ones for the clearance's own posterior
-        (``EstimatorTuning.settled_points``); in rattle the cheap set, since the clearance
-        published there is its prior."""
+        """The start-up's points, then the clearance posterior's (``EstimatorTuning.
+        settled_points``); in rattle, where the prior is published, the cheap set."""
         tu = self.tuning
         if self._starting or self._rattle_left:
             return tu.startup_sigma_points if self._starting else tu.sigma_points
@@ -426,7 +423,7 @@ class VirtualSensor(FilterLifecycle):
             t_ns, mean, std,
             self._prior_parameters if self._held else self.parameter_estimates(pts),
             clearance_model_std_m=tu.clearance_model_std_m,
-            center_distance_model_std_m=(self._held_l_std if self._held
+            center_distance_model_std_m=(tu.held_center_distance_std_m if self._held
                                          else tu.center_distance_model_std_m),
             nis=self.monitor.mean(), health=self.health(evidence).value,
             noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())))

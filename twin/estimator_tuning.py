@@ -25,12 +25,14 @@ from .estimator_sensor import ANGLE_PARAMETERS
 from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
-UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "sensor_gain",
+UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "ste_amplitude",
+                        "sensor_gain",
                         "sensor_turn_pinion", "sensor_turn_gear")
 """The parameters the filter may carry (in state order after ln c): the driving bearing's
 Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness k_x = k_y (one common
-factor), the mesh damping c_m (Appendix B), the accelerometers' common gain and the turn of
-each gear's x-y sensor pair (``twin.estimator_sensor``)."""
+factor), the mesh damping c_m (Appendix B), the amplitude e_a of the static transmission
+error (Eq. 26), the accelerometers' common gain and the turn of each gear's x-y sensor pair
+(``twin.estimator_sensor``)."""
 
 
 STATE_BOUND_FACTOR = 100.0
@@ -140,6 +142,13 @@ class EstimatorTuning:
     1500, 2000 and 3500 rpm, but -0.07 to -0.14 um at 2500, 2800 and 3000 rpm and along a
     1000-3500 rpm run-up (there 2-sigma coverage fell to 20-50 % with 0.04 um, health ok). It is
     the fine step's: a 5 us reference removes it at 2800 rpm."""
+    held_center_distance_std_m: float = 85e-6
+    """The centre distance's model error while the twin publishes what no data bounds (tooth
+    rattle, ``RATTLE_HOLD_S``; a model that misses the plant, ``MISMATCH_WINDOW_S``): the
+    twin's error in double-sided rattle, 80-85 um RMS over seven 4 s drives at 6000 rpm
+    (truths 8 and 17 um), with tails (2-sigma coverage at 71 / 85 / 100 um: 92-94 / 95-96 /
+    96-97 %). It was the bound on the points' spread, sqrt 2 x ``max_position_std_m``
+    (71 um): covered 88 % on the drive of the unit test, 90-92 % in bench_mismatch."""
     hertz_constant: str = "estimate"
     hertz_constant_ln_std: float = 0.4
     """Prior std of ln(K_b / K_b nominal): about -33 / +50 %."""
@@ -155,6 +164,11 @@ class EstimatorTuning:
     consider parameter its +/-30 % spread the points' predicted samples 100-fold beyond the
     noise, past where the unscented linearisation holds."""
     mesh_damping_walk_per_sqrt_s: float = 0.002
+    ste_amplitude: str = "estimate"
+    ste_amplitude_ln_std: float = 0.26
+    """Prior std of ln(e_a / e_a nominal), the static transmission error's amplitude (Eq. 26):
+    about +/-30 %. It sets the mesh excitation that every sample shows."""
+    ste_amplitude_walk_per_sqrt_s: float = 0.002
     sensor_gain: str = "fixed"
     sensor_gain_ln_std: float = 0.05
     """Prior std of ln(gain) of the accelerometers after the twin's sensor corrections: +/-5 %
@@ -304,7 +318,8 @@ class EstimatorTuning:
                      "clearance_prior_std_m", "clearance_walk_per_sqrt_s",
                      "accel_noise_std_m_per_s2", "noise_floor_m_per_s2", "startup_noise_inflation",
                      "clearance_model_std_m", "center_distance_model_std_m",
-                     "process_accel_std_m_per_s2", "process_reference_rpm",
+                     "held_center_distance_std_m", "process_accel_std_m_per_s2",
+                     "process_reference_rpm",
                      "initial_position_std_m", "initial_velocity_std_m_per_s",
                      "max_position_std_m", "max_velocity_std_m_per_s",
                      "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",

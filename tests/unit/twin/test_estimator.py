@@ -289,8 +289,12 @@ def test_a_filter_whose_parameters_wandered_off_finds_the_plant_again(model):
     est = VirtualSensor.from_params(song2025(), *torques, model=model)
     feed(est, segs[:k], t_ns[:k], acc[:k])
     assert est.parameter_names == ["hertz_constant", "support_stiffness", "mesh_damping",
-                                   "sensor_turn_pinion", "sensor_turn_gear"]
-    est.ukf.x[I_THETA:I_THETA + 6] = [0.631, 0.048, 0.195, -1.553, -0.22, -0.203]
+                                   "ste_amplitude", "sensor_turn_pinion", "sensor_turn_gear"]
+    est.ukf.x[I_THETA] = 0.631
+    for name, v in (("hertz_constant", 0.048), ("support_stiffness", 0.195),
+                    ("mesh_damping", -1.553), ("sensor_turn_pinion", -0.22),
+                    ("sensor_turn_gear", -0.203)):
+        est.ukf.x[est.parameter_index[name]] = v
     ests = [x for _, es in feed(est, segs[k:], t_ns[k:], acc[k:]) for x in es]
     assert est.counters.restarts >= 1
     s = score(ests, truth, 17e-6, 2.5)

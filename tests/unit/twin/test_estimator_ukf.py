@@ -308,9 +308,9 @@ def test_tuning_is_validated_and_lives_apart_from_the_parameters():
 def test_parameter_roles_set_the_state(model):
     est = VirtualSensor.from_params(song2025(), 300.0, 300.0, model=model, tuning=EstimatorTuning(
         support_stiffness="fixed", mesh_damping="consider"))
-    assert est.parameter_names == ["hertz_constant", "mesh_damping", "sensor_turn_pinion",
-                                   "sensor_turn_gear"]
-    assert est.dim_x == 15
+    assert est.parameter_names == ["hertz_constant", "mesh_damping", "ste_amplitude",
+                                   "sensor_turn_pinion", "sensor_turn_gear"]
+    assert est.dim_x == 16
     q = est.process_noise(4e-3, 100.0)
     assert q[est.parameter_index["mesh_damping"]].max() == 0.0  # a consider state never walks
     sd = est.prior_std()
