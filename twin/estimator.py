@@ -238,8 +238,10 @@ class VirtualSensor(FilterLifecycle):
         """The start-up's points, then the clearance posterior's (``EstimatorTuning.
         settled_points``); in rattle, where the prior is published, the cheap set."""
         tu = self.tuning
-        if self._starting or self._rattle_left:
-            return tu.startup_sigma_points if self._starting else tu.sigma_points
+        if self._starting:
+            return tu.startup_sigma_points
+        if self._rattle_left:
+            return tu.sigma_points
         return tu.settled_points(math.sqrt(max(float(self.ukf.P[I_THETA, I_THETA]), 0.0)),
                                  self.ukf is self._filters[tu.wide_sigma_points])
 
@@ -350,8 +352,7 @@ class VirtualSensor(FilterLifecycle):
         if 0 < tu.restart_after_recoveries <= self.streak.count:
             self._restart(segs[0])
         self._use_points(self._points_for_cycle())
-        cnt.wide_point_cycles += not self._starting and self.ukf is not self._filters[
-            tu.sigma_points]
+        cnt.wide_point_cycles += not self._starting and self.points_kind != tu.sigma_points
         t0 = time.perf_counter()
         predicted = self._predict(segs)
         t1 = time.perf_counter()

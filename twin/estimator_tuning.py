@@ -26,8 +26,7 @@ from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
 UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "ste_amplitude",
-                        "sensor_gain",
-                        "sensor_turn_pinion", "sensor_turn_gear")
+                        "sensor_gain", "sensor_turn_pinion", "sensor_turn_gear")
 """The parameters the filter may carry (in state order after ln c): the driving bearing's
 Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness k_x = k_y (one common
 factor), the mesh damping c_m (Appendix B), the amplitude e_a of the static transmission
@@ -61,7 +60,7 @@ class EstimatorTuning:
     """Data time after a reset on ``startup_sigma_points``."""
     wide_sigma_points: str = "merwe"
     """Settled points while the clearance's posterior is wide (``wide_clearance_ln_std``).
-    The simplex's n + 1 equal-weight points lie sqrt(n) = 4 std out (rms) from the mean; a
+    The simplex's n + 1 equal-weight points lie sqrt(n), about 4 std, out (rms); a
     noisier or less informative sensor widens the posterior of ln c and of the Hertz
     constant along their confounding ridge, and over 4 std its curvature biases the mean
     while the std stays small. With the plant equal to the model (truth 17 um, 4 s), on the
