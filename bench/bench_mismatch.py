@@ -49,11 +49,13 @@ KB = 2e8
 SUPPORT = 1e8
 XI_M = 0.07
 EA = 20e-6
+CB = 512.64
 TRUTH_RATE_HZ = 10_000.0
 """The monitoring drives' truth at the accelerometer rate (see ``score``)."""
 CALIBRATION_FIT = (
     "bearing.hertz_constant", "driven_support.stiffness_x", "driven_support.stiffness_y",
-    "gears.mesh_damping_ratio", "gears.ste_amplitude", "gears.mass_eccentricity_pinion",
+    "gears.mesh_damping_ratio", "gears.ste_amplitude", "bearing.damping",
+    "gears.mass_eccentricity_pinion",
     "gears.mass_eccentricity_gear", "loads.gravity_direction", "gears.bore_radius",
     "sensor.gain", "sensor.rotation", "sensor.delay")
 """What the bench asks ``twin calibrate`` to fit: every physical knob a case varies that the
@@ -109,6 +111,8 @@ def cases() -> list[Case]:
     c.append(Case("33 mm bore", ["gears.bore_radius_m=0.033"]))
     for f in (0.75, 1.25):
         c.append(Case(f"STE amplitude x{f:g}", [f"gears.ste_amplitude_m={EA * f:.6g}"]))
+    for f in (0.5, 2.0):
+        c.append(Case(f"bearing damping x{f:g}", [f"bearing.damping_Ns_per_m={CB * f:.6g}"]))
     c.append(Case("run-up 1000-3500 rpm", speed_rpm=1000.0, profile="runup",
                   to_speed_rpm=3500.0))
     c.append(Case("load steps", profile="steps"))

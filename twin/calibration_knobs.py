@@ -125,7 +125,8 @@ ALIASES = {f: k.name for k in PHYSICAL_KNOBS if len(k.fields) == 1 for f in k.fi
 STUDY_NAMES = {
     "hertz_constant": "bearing.hertz_constant", "support_kx": "driven_support.stiffness_x",
     "support_ky": "driven_support.stiffness_y", "mesh_damping": "gears.mesh_damping_ratio",
-    "ste_amplitude": "gears.ste_amplitude", "eccentricity_pinion":
+    "ste_amplitude": "gears.ste_amplitude", "bearing_damping": "bearing.damping",
+    "eccentricity_pinion":
     "gears.mass_eccentricity_pinion", "eccentricity_gear": "gears.mass_eccentricity_gear",
     "gravity_direction": "loads.gravity_direction", "turn_pinion": "sensor.rotation.pinion",
     "turn_gear": "sensor.rotation.gear", "delay": "sensor.delay",

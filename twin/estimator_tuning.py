@@ -26,17 +26,20 @@ from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
 UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "ste_amplitude",
-                        "sensor_gain", "sensor_turn_pinion", "sensor_turn_gear")
+                        "bearing_damping", "sensor_gain", "sensor_turn_pinion", "sensor_turn_gear")
 """The parameters the filter may carry (in state order after ln c): the driving bearing's
 Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness k_x = k_y (one common
 factor), the mesh damping c_m (Appendix B), the amplitude e_a of the static transmission
-error (Eq. 26), the accelerometers' common gain and the turn of each gear's x-y sensor pair
+error (Eq. 26), the driving bearing's damping c_b (Table 2, used as c_xp = c_yp), the
+accelerometers' common gain and the turn of each gear's x-y sensor pair
 (``twin.estimator_sensor``)."""
 
 
-STATE_BOUND_FACTOR = 100.0
+STATE_BOUND_FACTOR = 20.0
 """A filter mean beyond this many ``max_position_std_m`` / ``max_velocity_std_m_per_s`` is
-refused."""
+refused: 1 mm and 10 m/s, seven times the static deflection (about 143 um) and five times the
+fastest vibration (double-sided rattle at 6000 rpm, about 2 m/s). At 100 (5 mm) a start in
+rattle at 6000 rpm let the mean wander 2.9-6.9 mm off the gear centres; at 20, 0.3-0.9 mm."""
 
 
 @dataclass(frozen=True)
@@ -168,6 +171,17 @@ class EstimatorTuning:
     """Prior std of ln(e_a / e_a nominal), the static transmission error's amplitude (Eq. 26):
     about +/-30 %. It sets the mesh excitation that every sample shows."""
     ste_amplitude_walk_per_sqrt_s: float = 0.002
+    bearing_damping: str = "estimate"
+    bearing_damping_ln_std: float = 0.25
+    """Prior std of ln(c_b / c_b nominal), the driving bearing's viscous damping (Table 2:
+    512.64 N s/m, about 0.5 % of critical): about -22 / +28 %. A catalogue gives no damping,
+    and lubricant and temperature move it by factors. It sets the bearing modes' resonant
+    amplitude, so it is identifiable; fixed at the nominal, a plant with twice or half of it
+    held the clearance on its prior (health ``recovering`` 97 %); estimated, c_b x0.5 and x2
+    end within 0.02 um of the truth, 100 % covered (x3, 4.4 sigma out, is held on the prior,
+    ``degraded``). A wider prior spreads the start-up's points past the linear range: at 0.35
+    or 0.5 a plant with K_b x0.8 restarted and held its prior for 1.5 s."""
+    bearing_damping_walk_per_sqrt_s: float = 0.002
     sensor_gain: str = "fixed"
     sensor_gain_ln_std: float = 0.05
     """Prior std of ln(gain) of the accelerometers after the twin's sensor corrections: +/-5 %

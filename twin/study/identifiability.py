@@ -80,6 +80,8 @@ PHYSICAL = (
               100.0, 0.1),
     Parameter("ste_amplitude", "STE amplitude e_a", "gears.ste_amplitude_m", True, "%", 100.0,
               0.1),
+    Parameter("bearing_damping", "bearing damping c_b", "bearing.damping_Ns_per_m", True, "%",
+              100.0, 0.1),
     Parameter("eccentricity_pinion", "pinion mass eccentricity",
               "gears.mass_eccentricity_pinion_m", False, "um", 1e6, 2e-6, 1e-7, True, 1e-6),
     Parameter("eccentricity_gear", "gear mass eccentricity", "gears.mass_eccentricity_gear_m",

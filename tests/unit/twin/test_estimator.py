@@ -289,7 +289,8 @@ def test_a_filter_whose_parameters_wandered_off_finds_the_plant_again(model):
     est = VirtualSensor.from_params(song2025(), *torques, model=model)
     feed(est, segs[:k], t_ns[:k], acc[:k])
     assert est.parameter_names == ["hertz_constant", "support_stiffness", "mesh_damping",
-                                   "ste_amplitude", "sensor_turn_pinion", "sensor_turn_gear"]
+                                   "ste_amplitude", "bearing_damping", "sensor_turn_pinion",
+                                   "sensor_turn_gear"]
     est.ukf.x[I_THETA] = 0.631
     for name, v in (("hertz_constant", 0.048), ("support_stiffness", 0.195),
                     ("mesh_damping", -1.553), ("sensor_turn_pinion", -0.22),
@@ -398,7 +399,8 @@ def test_tooth_rattle_neither_crawls_nor_throws_the_mean_away(model):
     l_err = np.array([(x.t_ns, abs(x.center_distance_m - truth[x.t_ns].center_distance_m))
                       for x in ests if x.t_ns in truth])
     assert l_err[l_err[:, 0] < 0.2e9, 1].max() < 1e-3  # far from tracking, but no metres
-    assert l_err[:, 1].max() < 5e-3  # 2.9 mm at 0.28 s, a restart's start, in rattle
+    # a start in rattle: 2.9-6.9 mm while the state's bound was 5 mm, 0.3-0.9 mm at 1 mm
+    assert l_err[:, 1].max() < 2e-3
     assert {x.health for x in ests[-5:]} <= {"degraded", "recovering"}
     # and its bands say what it does not know: the clearance and the centre distance covered
     late = [x for x in ests[len(ests) // 2:] if x.t_ns in truth]
