@@ -55,7 +55,7 @@ TRUTH_RATE_HZ = 10_000.0
 CALIBRATION_FIT = (
     "bearing.hertz_constant", "driven_support.stiffness_x", "driven_support.stiffness_y",
     "gears.mesh_damping_ratio", "gears.ste_amplitude", "bearing.damping",
-    "gears.mass_eccentricity_pinion",
+    "driven_support.damping", "gears.mass_eccentricity_pinion",
     "gears.mass_eccentricity_gear", "loads.gravity_direction", "gears.bore_radius",
     "sensor.gain", "sensor.rotation", "sensor.delay")
 """What the bench asks ``twin calibrate`` to fit: every physical knob a case varies that the
@@ -113,6 +113,8 @@ def cases() -> list[Case]:
         c.append(Case(f"STE amplitude x{f:g}", [f"gears.ste_amplitude_m={EA * f:.6g}"]))
     for f in (0.5, 2.0):
         c.append(Case(f"bearing damping x{f:g}", [f"bearing.damping_Ns_per_m={CB * f:.6g}"]))
+    c.append(Case("driven support damping x2",
+                  [f"driven_support.damping_{a}_Ns_per_m={CB * 2:.6g}" for a in "xy"]))
     c.append(Case("run-up 1000-3500 rpm", speed_rpm=1000.0, profile="runup",
                   to_speed_rpm=3500.0))
     c.append(Case("load steps", profile="steps"))

@@ -126,6 +126,7 @@ STUDY_NAMES = {
     "hertz_constant": "bearing.hertz_constant", "support_kx": "driven_support.stiffness_x",
     "support_ky": "driven_support.stiffness_y", "mesh_damping": "gears.mesh_damping_ratio",
     "ste_amplitude": "gears.ste_amplitude", "bearing_damping": "bearing.damping",
+    "support_damping_x": "driven_support.damping", "support_damping_y": "driven_support.damping",
     "eccentricity_pinion":
     "gears.mass_eccentricity_pinion", "eccentricity_gear": "gears.mass_eccentricity_gear",
     "gravity_direction": "loads.gravity_direction", "turn_pinion": "sensor.rotation.pinion",
@@ -133,7 +134,8 @@ STUDY_NAMES = {
     **{f"gain_{ch}": f"sensor.gain.{ch}" for ch in ACCEL_CHANNELS},
 }
 """Parameter names of ``twin study identifiability`` (twin/study/identifiability.py) -> knobs;
-its ``clearance`` is known during commissioning and not fitted."""
+its ``clearance`` is known during commissioning and not fitted; the driven support's two
+dampings are fitted by one factor."""
 
 
 def from_study(names: list[str]) -> list[str]:

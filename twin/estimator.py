@@ -4,10 +4,10 @@ State: the model's coordinates x_p, y_p, x_g, y_g, s and their rates, scaled to 
 ``position_scale_m`` and ``velocity_scale_m_per_s``; theta = ln(c / c_prior) of the driving
 bearing's clearance c; then ln(value / nominal) of each uncertain parameter that is not
 ``fixed`` (``EstimatorTuning``: the bearing's Hertz constant K_b, the driven support's
-stiffness, the mesh damping, the STE amplitude, the bearing damping). Logarithms keep every
-sigma point's value positive and make a random walk relative. ``consider`` parameters are
-never updated (Schmidt): their prior uncertainty widens the clearance's instead of biasing
-it. The rigid rotation is prescribed by the speed stream.
+stiffness, the mesh damping, the STE amplitude, the bearing's and the support's damping).
+Logarithms keep every sigma point's value positive and make a random walk relative.
+``consider`` parameters are never updated (Schmidt): their prior uncertainty widens the
+clearance's instead of biasing it. The rigid rotation is prescribed by the speed stream.
 
 Cycle: about every ``update_every_samples`` samples one predict crosses them all (every
 sigma point in one compiled call, ``parallel_kernels.propagate_points``, process noise added
@@ -35,7 +35,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
 from .estimator_health import FilterCounters, Health
-from .estimator_kernels import outputs_of_points, scaled_constants
+from .estimator_kernels import PARAMETER_COLUMNS, outputs_of_points, scaled_constants
 from .estimator_lifecycle import DIM_Z, I_THETA, FilterLifecycle
 from .estimator_outputs import (
     estimate_record,
@@ -62,7 +62,7 @@ from .estimator_update import (
     stacked_log_likelihood,
     tempering,
 )
-from .model import CM, CXP, CYP, EA, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
+from .model import N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
 from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
 from .simulation import static_equilibrium
@@ -88,11 +88,6 @@ filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at a 1-2 um std)
 covered 0 % and 18 % of the time. Chaos is intermittently predictable, so the calm cycles
 between count too. The filter itself keeps learning: holding the clearance at its prior let
 the points' clearances span 0.2-500 um and threw the centre distance millimetres off."""
-PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
-                     "mesh_damping": (CM,), "ste_amplitude": (EA,),
-                     "bearing_damping": (CXP, CYP)}
-"""Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
-states act on the predicted samples instead (``twin.estimator_sensor``)."""
 
 
 class VirtualSensor(FilterLifecycle):

@@ -1,8 +1,8 @@
 """Compiled kernels of the UKF virtual sensor: every sigma point across a cycle in one call.
 
 Each sigma point carries its own packed constants (a row of ``Ps``): the augmented
-parameters (bearing Hertz constant, support stiffness, mesh damping) differ from point to
-point. The loop over the points is the one to parallelise.
+parameters (``PARAMETER_COLUMNS``) differ from point to point. The loop over the points is
+the one to parallelise.
 """
 
 from __future__ import annotations
@@ -13,7 +13,13 @@ import numpy as np
 from numba import njit
 
 from .integrate import advance_segment, advance_segment_from, inputs_join
-from .model import AUTO_FLANK, N_AUX, N_STATE, SEG_H, rhs
+from .model import AUTO_FLANK, CM, CXG, CXP, CYG, CYP, EA, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, rhs
+
+PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
+                     "mesh_damping": (CM,), "ste_amplitude": (EA,),
+                     "bearing_damping": (CXP, CYP), "support_damping": (CXG, CYG)}
+"""Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
+states act on the predicted samples instead (``twin.estimator_sensor``)."""
 
 
 @njit(cache=True, inline="always", error_model="numpy")

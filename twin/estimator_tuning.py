@@ -26,13 +26,14 @@ from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
 UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "ste_amplitude",
-                        "bearing_damping", "sensor_gain", "sensor_turn_pinion", "sensor_turn_gear")
+                        "bearing_damping", "support_damping", "sensor_gain",
+                        "sensor_turn_pinion", "sensor_turn_gear")
 """The parameters the filter may carry (in state order after ln c): the driving bearing's
 Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness k_x = k_y (one common
 factor), the mesh damping c_m (Appendix B), the amplitude e_a of the static transmission
 error (Eq. 26), the driving bearing's damping c_b (Table 2, used as c_xp = c_yp), the
-accelerometers' common gain and the turn of each gear's x-y sensor pair
-(``twin.estimator_sensor``)."""
+driven support's damping c_x = c_y (one common factor), the accelerometers' common gain and
+the turn of each gear's x-y sensor pair (``twin.estimator_sensor``)."""
 
 
 STATE_BOUND_FACTOR = 20.0
@@ -182,6 +183,12 @@ class EstimatorTuning:
     ``degraded``). A wider prior spreads the start-up's points past the linear range: at 0.35
     or 0.5 a plant with K_b x0.8 restarted and held its prior for 1.5 s."""
     bearing_damping_walk_per_sqrt_s: float = 0.002
+    support_damping: str = "estimate"
+    support_damping_ln_std: float = 0.25
+    """Prior std of ln(c / c nominal) of the driven support's damping c_x = c_y (not in the
+    paper: 512.64 N s/m, the bearing's): about -22 / +28 %. As with the bearing's, fixed at
+    the nominal a plant with twice or half of it held the clearance on its prior."""
+    support_damping_walk_per_sqrt_s: float = 0.002
     sensor_gain: str = "fixed"
     sensor_gain_ln_std: float = 0.05
     """Prior std of ln(gain) of the accelerometers after the twin's sensor corrections: +/-5 %

@@ -57,7 +57,7 @@ def test_every_parameter_of_the_identifiability_study_but_the_clearance_is_a_kno
 
     names = [p.name for p in PARAMETERS]
     knobs = resolve(from_study(names))
-    assert len(knobs) == len(names) - 1
+    assert len(knobs) == len(names) - 2  # no clearance; one knob for both support dampings
     by_path = {p.path: p.name for p in PARAMETERS if p.path and p.name != "clearance"}
     for knob in knobs:
         for f in knob.fields:
