@@ -24,6 +24,7 @@ plant's sensor model flags on ``twin record``; without them they are listed as p
 
     python bench/bench_mismatch.py --quick --jobs 2
     python bench/bench_mismatch.py --jobs 2 --json bench_mismatch.json
+    python bench/bench_mismatch.py --jobs 2 --uncalibrated-only   # no twin calibrate
 """
 
 from __future__ import annotations
@@ -248,8 +249,9 @@ def score(estimates: list, truth: dict[int, tuple[float, float]], t_start_ns: in
     }
 
 
-def run_case(case: Case, fit: tuple[str, ...] = CALIBRATION_FIT) -> dict:
-    """Both replays of one case (in a worker process)."""
+def run_case(case: Case, fit: tuple[str, ...] = CALIBRATION_FIT, calibrate: bool = True
+             ) -> dict:
+    """Both replays of one case (in a worker process); without ``calibrate`` the first."""
     wall0 = time.perf_counter()
     out: dict = {"case": case.name, "plant": case.sets + case.sensor_flags,
                  "noise": case.noise}
@@ -268,6 +270,9 @@ def run_case(case: Case, fit: tuple[str, ...] = CALIBRATION_FIT) -> dict:
             t_start = min(truth)
             est, wall = replay(mon, "song2025")
             out["uncalibrated"] = score(est, truth, t_start) | {"replay_wall_s": wall}
+            if not calibrate:
+                out["wall_s"] = time.perf_counter() - wall0
+                return out
             com = os.path.join(tmp, "commissioning.mcap")
             cm = COMMISSIONING
             _record(case, com, profile=cm["profile"], speed=cm["speed_rpm"], to_speed=None,
@@ -320,6 +325,8 @@ def table_rows(results: list[dict]) -> list[tuple[str, ...]]:
             continue
         wall = f"{r['wall_s']:.0f}"
         rows.append((r["case"], *_cells(r, "uncalibrated"), wall))
+        if "calibrated" not in r and "error" not in r:
+            continue  # --uncalibrated-only
         cal = _cells(r, "calibrated")
         check = r.get("calibration", {}).get("check")
         if check is not None and not check["passed"]:
@@ -356,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="only cases whose name contains one of these")
     ap.add_argument("--fit", nargs="+", default=list(CALIBRATION_FIT), metavar="NAME",
                     help="what twin calibrate fits (default: the physical and sensor knobs)")
+    ap.add_argument("--uncalibrated-only", action="store_true",
+                    help="skip the commissioning drive and twin calibrate (about a tenth of "
+                         "the time)")
     ap.add_argument("--json", default="bench_mismatch.json", metavar="FILE",
                     help="results file (default bench_mismatch.json)")
     args = ap.parse_args(argv)
@@ -369,7 +379,8 @@ def main(argv: list[str] | None = None) -> int:
     wall0 = time.perf_counter()
     results: dict[str, dict] = {}
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {pool.submit(run_case, c, tuple(args.fit)): c for c in todo}
+        futures = {pool.submit(run_case, c, tuple(args.fit), not args.uncalibrated_only): c
+                   for c in todo}
         for f in as_completed(futures):
             r = f.result()
             results[r["case"]] = r
