@@ -364,8 +364,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fit", nargs="+", default=list(CALIBRATION_FIT), metavar="NAME",
                     help="what twin calibrate fits (default: the physical and sensor knobs)")
     ap.add_argument("--uncalibrated-only", action="store_true",
-                    help="skip the commissioning drive and twin calibrate (about a tenth of "
-                         "the time)")
+                    help="skip the commissioning drive and twin calibrate (197 s instead "
+                         "of 4234 s for all cases, 2 jobs)")
     ap.add_argument("--json", default="bench_mismatch.json", metavar="FILE",
                     help="results file (default bench_mismatch.json)")
     args = ap.parse_args(argv)
