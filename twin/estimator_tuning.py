@@ -40,7 +40,8 @@ STATE_BOUND_FACTOR = 20.0
 """A filter mean beyond this many ``max_position_std_m`` / ``max_velocity_std_m_per_s`` is
 refused: 1 mm and 10 m/s, seven times the static deflection (about 143 um) and five times the
 fastest vibration (double-sided rattle at 6000 rpm, about 2 m/s). At 100 (5 mm) a start in
-rattle at 6000 rpm let the mean wander 2.9-6.9 mm off the gear centres; at 20, 0.3-0.9 mm."""
+rattle at 6000 rpm let the mean wander 2.9-6.9 mm off the gear centres; at 20, 0.3-1.05 mm
+(the CPU decides: chaos)."""
 
 
 @dataclass(frozen=True)
