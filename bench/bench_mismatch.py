@@ -43,14 +43,18 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from twin.params import song2025
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-KB = 2e8
-SUPPORT = 1e8
-XI_M = 0.07
-EA = 20e-6
-CB = 512.64
+_NOMINAL = song2025()  # the twin's model: each case scales its constants
+KB = _NOMINAL.bearing.hertz_constant_N_per_m1p5
+SUPPORT = _NOMINAL.driven_support.stiffness_x_N_per_m
+XI_M = _NOMINAL.gears.mesh_damping_ratio
+EA = _NOMINAL.gears.ste_amplitude_m
+CB = _NOMINAL.bearing.damping_Ns_per_m
+C_SUPPORT = _NOMINAL.driven_support.damping_x_Ns_per_m
 TRUTH_RATE_HZ = 10_000.0
 """The monitoring drives' truth at the accelerometer rate (see ``score``)."""
 CALIBRATION_FIT = (
@@ -115,7 +119,7 @@ def cases() -> list[Case]:
     for f in (0.5, 2.0):
         c.append(Case(f"bearing damping x{f:g}", [f"bearing.damping_Ns_per_m={CB * f:.6g}"]))
     c.append(Case("driven support damping x2",
-                  [f"driven_support.damping_{a}_Ns_per_m={CB * 2:.6g}" for a in "xy"]))
+                  [f"driven_support.damping_{a}_Ns_per_m={C_SUPPORT * 2:.6g}" for a in "xy"]))
     c.append(Case("run-up 1000-3500 rpm", speed_rpm=1000.0, profile="runup",
                   to_speed_rpm=3500.0))
     c.append(Case("load steps", profile="steps"))

@@ -127,8 +127,8 @@ STUDY_NAMES = {
     "support_ky": "driven_support.stiffness_y", "mesh_damping": "gears.mesh_damping_ratio",
     "ste_amplitude": "gears.ste_amplitude", "bearing_damping": "bearing.damping",
     "support_damping_x": "driven_support.damping", "support_damping_y": "driven_support.damping",
-    "eccentricity_pinion":
-    "gears.mass_eccentricity_pinion", "eccentricity_gear": "gears.mass_eccentricity_gear",
+    "eccentricity_pinion": "gears.mass_eccentricity_pinion",
+    "eccentricity_gear": "gears.mass_eccentricity_gear",
     "gravity_direction": "loads.gravity_direction", "turn_pinion": "sensor.rotation.pinion",
     "turn_gear": "sensor.rotation.gear", "delay": "sensor.delay",
     **{f"gain_{ch}": f"sensor.gain.{ch}" for ch in ACCEL_CHANNELS},
