@@ -4,6 +4,8 @@ For each scenario (true bearing clearance, drive, optional model mismatch) the p
 its samples; the estimator (twin/estimator.py, the defaults of EstimatorTuning unless told
 otherwise) starts from the prior clearance at the static equilibrium under the first torques.
 Printed per scenario: clearance error after 2 s, 2-sigma coverage of the truth afterwards,
+the filter's own clearance at the end (what it would publish where it holds the prior: tooth
+rattle, a model that misses the plant),
 RMS error of the dynamic centre distance against the plant's truth with the mean reported std
 and the fraction of |error| < 2 std, health flags, and the real-time factor (data time over the
 wall time of the estimator's work plus a logging stand-in, measured in the same run), the
@@ -27,7 +29,7 @@ import numpy as np
 from yardstick import yardstick_line
 
 from twin.drives import Drive
-from twin.estimator import PARAMETER_COLUMNS, VirtualSensor
+from twin.estimator import I_THETA, PARAMETER_COLUMNS, VirtualSensor
 from twin.estimator_sensor import ANGLE_PARAMETERS
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
@@ -220,6 +222,10 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
                 r[1] - truth[r[0]].center_distance_m) > 2 * r[2])
             for r, h in zip(rows, health, strict=True)
             if r[0] in truth and r[0] * 1e-9 >= t_score] or [0.0])),
+        # the filter's own (lognormal median and std of ln c): where the twin publishes the
+        # prior (rattle, a model that misses the plant) this is what it would have said
+        "clearance_filter_final_um": float(est.clearances_of(est.ukf.x[None, I_THETA])[0]) * 1e6,
+        "clearance_filter_ln_std": math.sqrt(max(float(est.ukf.P[I_THETA, I_THETA]), 0.0)),
         "nis_final": float(rows[-1][6]),
         "noise_std": float(est.last_estimate.accel_noise_std_m_per_s2 or 0.0),
         # factors on the nominal values with relative stds; the sensor turns in degrees
@@ -341,7 +347,9 @@ def main(argv: list[str] | None = None) -> int:
               f"(true {r['clearance_true_um']:g}) final {r['clearance_final_um']:6.2f}"
               f"+-{r['clearance_std_final_um']:.2f} maxerr>2s "
               f"{r['clearance_max_err_after_2s_um']:5.2f} cov2s "
-              f"{r['clearance_2sigma_coverage']:.2f} | L rms "
+              f"{r['clearance_2sigma_coverage']:.2f} (filter's own "
+              f"{r['clearance_filter_final_um']:.2f} um, ln std "
+              f"{r['clearance_filter_ln_std']:.3f}) | L rms "
               f"{r['centre_distance_rms_err_um']:.3f} um std "
               f"{r['centre_distance_mean_std_um']:.3f} cov2s "
               f"{r['centre_distance_2sigma_coverage']:.2f} | nis {r['nis_final']:.1f} "
