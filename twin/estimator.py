@@ -82,7 +82,7 @@ RATTLE_HOLD_S = 0.5
 """For this long after a cycle the model could not predict (tooth rattle: the reference's
 correction skipped), the twin publishes what no data bounds: the clearance's prior (10 +-
 10 um, as a lognormal 16.5 +- 21.7 um) and, added to the centre distance's std as its model
-error, ``EstimatorTuning.held_center_distance_std_m`` (85 um); health is ``degraded``. At
+error, ``EstimatorTuning.held_center_distance_std_m`` (120 um); health is ``degraded``. At
 6000 rpm (plant equal to the model, truth 17 um) three cycles in four are skipped, and the
 filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at a 1-2 um std) were
 covered 0 % and 18 % of the time. Chaos is intermittently predictable, so the calm cycles

@@ -146,13 +146,16 @@ class EstimatorTuning:
     1500, 2000 and 3500 rpm, but -0.07 to -0.14 um at 2500, 2800 and 3000 rpm and along a
     1000-3500 rpm run-up (there 2-sigma coverage fell to 20-50 % with 0.04 um, health ok). It is
     the fine step's: a 5 us reference removes it at 2800 rpm."""
-    held_center_distance_std_m: float = 85e-6
+    held_center_distance_std_m: float = 120e-6
     """The centre distance's model error while the twin publishes what no data bounds (tooth
     rattle, ``RATTLE_HOLD_S``; a model that misses the plant, ``MISMATCH_WINDOW_S``): the
-    twin's error in double-sided rattle, 80-85 um RMS over seven 4 s drives at 6000 rpm
-    (truths 8 and 17 um), with tails (2-sigma coverage at 71 / 85 / 100 um: 92-94 / 95-96 /
-    96-97 %). It was the bound on the points' spread, sqrt 2 x ``max_position_std_m``
-    (71 um): covered 88 % on the drive of the unit test, 90-92 % in bench_mismatch."""
+    twin's largest measured error in rattle, 120 um RMS at light load (3500 rpm, 20 N m,
+    truth 17 um, second half of 4 s: its own centre distance uncorrelated with the plant's,
+    corr 0.08, 61 um below it on average); 77-85 um at 6000 rpm (seven 4 s drives, truths
+    8 and 17 um), 50 um after the load step down. At 85 um, the 6000 rpm error alone, light
+    load was covered 86 % (bench/bench_estimator.py --speeds); before that it was the bound
+    on the points' spread, sqrt 2 x ``max_position_std_m`` (71 um): 88 % on the drive of
+    the unit test, 90-92 % in bench_mismatch."""
     hertz_constant: str = "estimate"
     hertz_constant_ln_std: float = 0.4
     """Prior std of ln(K_b / K_b nominal): about -33 / +50 %."""

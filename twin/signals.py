@@ -162,7 +162,7 @@ class Estimate:
     lost), ``recovering`` (covariance re-inflated, or the filter still starting). In tooth
     rattle, and while the evidence has read not ``ok`` for half of the last 0.5 s (a model
     that misses a force of the plant), the clearance published is its prior, 16.5 +- 21.7 um,
-    and the centre distance's std includes an 85 um model error: no data bounds them."""
+    and the centre distance's std includes a 120 um model error: no data bounds them."""
     hertz_constant_N_per_m1p5: float | None = None
     """Estimated Hertz constant K_b of the driving bearing (when the filter estimates it)."""
     hertz_constant_std_N_per_m1p5: float | None = None
