@@ -288,7 +288,7 @@ class VirtualSensor(FilterLifecycle):
         # whitened: R = I, so the projection below keeps every sample's information
         hw = (self._pred_acc / sig).reshape(n_pts, -1)[:, mask]
         zw = (np.where(ok, block, 0.0) / sig).ravel()[mask]
-        z, hz, e_perp = project_on_span(hw, zw, ukf.Wm)
+        z, hz, e_perp, basis = project_on_span(hw, zw, ukf.Wm)
         dof = z.size
         ukf.update(z, R=tempering(tu.startup_noise_inflation, self._count * self.sample_period_s,
                                       tu.startup_s) * np.eye(dof), hx=lambda _s: hz)
@@ -304,7 +304,8 @@ class VirtualSensor(FilterLifecycle):
             adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m, tu.noise_adapt_rate,
                                  tu.noise_floor_m_per_s2 ** 2, cap * cap)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
-            self.whiteness.add(e_perp, mask, ok.shape)
+            self.whiteness.add(e_perp, mask, ok.shape,
+                               basis if tu.whiteness_span_correction else None)
         sane = physical(ukf.x, ukf.P, self.scale, self._state_bound)
         # while starting or recovering the state is known to be far off: a gate would keep it
         # there

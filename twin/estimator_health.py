@@ -70,11 +70,30 @@ class NisMonitor:
         return max(self._sum, 0.0) / len(self._values)
 
 
+def white_noise_lag1(basis: np.ndarray, mask: np.ndarray, shape: tuple[int, int]
+                     ) -> np.ndarray:
+    """Per channel, the lag-1 autocorrelation that white noise shows once the span ``basis``
+    (Q, orthonormal, at the ``mask`` of the raveled ``shape`` = (k, ch)) is taken out: with
+    M = I - Q Q^T the residual's covariance, sum_t M[t, t-1] / sum_t M[t, t]. Taking r of
+    the m values out makes white noise read negative: about -0.03 at 20 of 400 (3500 rpm,
+    100 samples), -0.2 at 12 of 40 (a 10-sample cycle), where the check then read
+    ``degraded`` on a filter tracking to 0.02 um."""
+    k, ch = shape
+    full = np.zeros((mask.size, basis.shape[1]))
+    full[mask] = basis
+    q = full.reshape(k, ch, -1)
+    diag = mask.reshape(k, ch) - np.einsum("tcr,tcr->tc", q, q)
+    off = -np.einsum("tcr,tcr->c", q[1:], q[:-1])
+    den = diag.sum(axis=0)
+    return off / np.where(den > 0.0, den, 1.0)
+
+
 class ResidualWhiteness:
     """Lag-1 autocorrelation of each channel's residual outside the span (what no state
     explains), an exponential mean over about ``window`` updates; ``worst`` is the largest
     magnitude over the channels, 0 until a quarter window has come in (10 updates of 100
-    samples already pin a lag-1 autocorrelation to about 0.03)."""
+    samples already pin a lag-1 autocorrelation to about 0.03). Given the span's basis,
+    what white noise would read (``white_noise_lag1``) is taken off each update's value."""
 
     def __init__(self, window: int, channels: int = 4) -> None:
         self.rate = 1.0 / window
@@ -82,13 +101,17 @@ class ResidualWhiteness:
         self.value = np.zeros(channels)
         self.count = 0
 
-    def add(self, e_perp: np.ndarray, mask: np.ndarray, shape: tuple[int, int]) -> None:
-        """One update's residual ``e_perp`` at the ``mask`` (raveled ``shape`` = (k, ch))."""
+    def add(self, e_perp: np.ndarray, mask: np.ndarray, shape: tuple[int, int],
+            basis: np.ndarray | None = None) -> None:
+        """One update's residual ``e_perp`` at the ``mask`` (raveled ``shape`` = (k, ch));
+        ``basis``: the span it is outside of (None: no correction)."""
         full = np.zeros(mask.size)
         full[mask] = e_perp
         x = full.reshape(shape)
         den = np.sum(x * x, axis=0)
         r = np.sum(x[1:] * x[:-1], axis=0) / np.where(den > 0.0, den, 1.0)
+        if basis is not None:
+            r = r - white_noise_lag1(basis, mask, shape)
         self.count += 1
         w = max(self.rate, 1.0 / self.count)  # a plain mean until the window is full
         self.value += w * (r - self.value)

@@ -263,7 +263,15 @@ class EstimatorTuning:
     residual_correlation_degraded: float = 0.2
     """Health is ``degraded`` while the windowed lag-1 autocorrelation of the residual no
     state explains exceeds this in magnitude on any channel (``ResidualWhiteness``: white
-    sensor noise gives -0.03..-0.09, a model that misses the plant 0.3 and more)."""
+    sensor noise gives about 0, -0.03..-0.09 before ``whiteness_span_correction``; a model
+    that misses the plant 0.3 and more)."""
+    whiteness_span_correction: bool = True
+    """Take off the whiteness check what white noise reads once the span is out
+    (``estimator_health.white_noise_lag1``); white noise then reads about 0 at any cycle
+    length. Without it: -0.02 to -0.04 at 100-sample cycles; on 20-sample blocks from a
+    DAQ (3500 rpm, plant equal to the model, tracked to 0.02 um) -0.13 to -0.20, health
+    ``degraded`` 63 % of the time and the prior published; at 10-sample cycles (6000 rpm)
+    -0.17 to -0.22."""
     nis_recover_ratio: float = 4.0
     """A windowed NIS ratio above this re-inflates the covariance (``recovering``)."""
     parameter_drift_sigmas: float = 3.0

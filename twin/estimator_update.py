@@ -17,7 +17,7 @@ not blind the filter for seconds."""
 
 
 def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A whitened stacked measurement (R = I) reduced to the span of the sigma points'
     predictions, without losing information about the state.
 
@@ -26,7 +26,8 @@ def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
     m when m <= N), the UKF update on (Q^T z, rows hw Q, R = I_r) gives the same gain, mean
     and covariance as the update on all m values: S^-1 = (I - QQ^T) + Q (A + I)^-1 Q^T, and
     the cross-covariance has no part outside Q. Returns (Q^T z, hw Q, the residual outside
-    the span); its squared norm is the rest of the stacked NIS, with m - r degrees of freedom.
+    the span, Q); the residual's squared norm is the rest of the stacked NIS, with m - r
+    degrees of freedom.
     """
     m = zw.size
     zbar = wm @ hw
@@ -36,7 +37,7 @@ def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
         basis = np.eye(m)
     e = zw - zbar
     e_par = e @ basis
-    return zw @ basis, hw @ basis, e - basis @ e_par
+    return zw @ basis, hw @ basis, e - basis @ e_par, basis
 
 
 def adapt_noise_variance(noise_var: np.ndarray, e_perp: np.ndarray, ok: np.ndarray,

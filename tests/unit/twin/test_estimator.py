@@ -627,6 +627,29 @@ def test_a_twin_with_another_bore_finds_its_plant_white_and_ok():
     assert s["c_cov"] >= 0.9 and s["l_cov"] >= 0.9
 
 
+def test_short_blocks_from_a_daq_are_white_and_ok(model):
+    """A feeder that sends 20-sample blocks (2 ms) cuts the filter's cycles to 20 samples:
+    the residual outside the points' span (20 of 80 values) then read -0.13 to -0.20 for
+    white noise, and health ``degraded`` much of the time on a plant equal to the model,
+    tracked to 0.02 um, so that the twin published the prior. With the span's expectation
+    taken off (``whiteness_span_correction``) it reads white and ``ok``; without, not."""
+    segs, t_ns, acc, truth, torques = plant_stream(17e-6, 3500.0, 1.2)
+    late = {}
+    for correct in (True, False):
+        tu = dataclasses.replace(EstimatorTuning(), whiteness_span_correction=correct)
+        est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
+        ests = [x for _, es in feed(est, segs, t_ns, acc, block=20) for x in es]
+        s = score(ests, truth, 17e-6, 0.6)
+        late[correct] = np.mean([x.health == "ok" for x in ests if x.t_ns >= 0.6e9])
+        print("20-sample blocks, correction", correct, s, "ok", late[correct],
+              "whiteness", est.whiteness.value)
+        if correct:
+            assert s["c_err"] < 0.35e-6 and s["l_rms"] < 0.1e-6
+            assert s["c_cov"] >= 0.9 and s["l_cov"] >= 0.9
+            assert est.whiteness.worst() < 0.1
+    assert late[True] >= 0.9 > late[False]
+
+
 def test_a_start_up_misfit_is_not_learnt_as_sensor_noise():
     """Plant and twin both with an STE 1.25 times the nominal (what ``twin calibrate`` finds
     on such a gearbox): the first updates miss by far more than the sensor noise. Learnt as

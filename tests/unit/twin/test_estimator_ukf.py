@@ -192,7 +192,7 @@ def test_projected_update_is_the_full_stacked_update():
         ukf.predict()
         if project:
             hw = ukf.sigmas_f @ h_mat.T
-            zp, hz, e_perp = project_on_span(hw, z, ukf.Wm)
+            zp, hz, e_perp, _ = project_on_span(hw, z, ukf.Wm)
             assert zp.size == n + 1
             ukf.update(zp, R=np.eye(zp.size), hx=lambda _s, hz=hz: hz)
         else:
@@ -356,3 +356,45 @@ def test_residual_whiteness_tells_sensor_noise_from_what_the_model_misses():
     assert tonal.worst() > 0.7
     tonal.clear()
     assert tonal.worst() == 0.0
+
+
+def test_whiteness_takes_off_what_the_span_does_to_white_noise():
+    """A 10-sample cycle of 4 channels with 12 smooth directions taken out (as the points'
+    predictions span): white noise then reads about -0.25, beyond the 0.2 that says
+    ``degraded``; with the span's expectation taken off it reads 0 within its scatter, and
+    a residual coloured like a model error (AR(1), 0.5) still reads coloured. The expectation
+    is checked against Monte Carlo."""
+    from twin.estimator_health import ResidualWhiteness, white_noise_lag1
+
+    rng = np.random.default_rng(5)
+    k, ch, r, window = 10, 4, 12, 400
+    t = np.linspace(0.0, 1.0, k)[:, None, None]
+    raw, fixed, ar = (ResidualWhiteness(window) for _ in range(3))
+    mask = np.ones(k * ch, dtype=bool)
+    expected, mc = [], []
+    for _ in range(window):
+        freq = rng.uniform(0.2, 1.5, size=(1, ch, r))
+        span = np.sin(2 * np.pi * freq * t + rng.uniform(0, 6.3, size=(1, ch, r)))
+        basis, _ = np.linalg.qr(span.reshape(k * ch, r))
+        noise = rng.normal(size=k * ch)
+        e_perp = noise - basis @ (basis.T @ noise)
+        raw.add(e_perp, mask, (k, ch))
+        fixed.add(e_perp, mask, (k, ch), basis)
+        coloured = np.empty((k, ch))
+        coloured[0] = rng.normal(size=ch)
+        for i in range(1, k):
+            coloured[i] = 0.5 * coloured[i - 1] + np.sqrt(0.75) * rng.normal(size=ch)
+        c = coloured.ravel()
+        ar.add(c - basis @ (basis.T @ c), mask, (k, ch), basis)
+        if len(expected) == 40:
+            continue
+        expected.append(white_noise_lag1(basis, mask, (k, ch)))
+        x = rng.normal(size=(2000, k * ch))
+        xp = (x - (x @ basis) @ basis.T).reshape(2000, k, ch)
+        mc.append(np.sum(xp[:, 1:] * xp[:, :-1], axis=(0, 1)) / np.sum(xp * xp, axis=(0, 1)))
+    print("expected", np.mean(expected, axis=0), "Monte Carlo", np.mean(mc, axis=0), "raw",
+          raw.value, "corrected", fixed.value, "coloured", ar.value)
+    assert np.allclose(np.mean(expected, axis=0), np.mean(mc, axis=0), atol=0.01)
+    assert np.all(raw.value < -0.12)
+    assert fixed.worst() < 0.08
+    assert np.all(ar.value > 0.25)
