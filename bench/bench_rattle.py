@@ -44,29 +44,45 @@ STEPS_S = (5e-6, 12.5e-6, 50e-6)
 HALF_PLANT_STEP_S = 2.5e-6
 
 
+class _Plant:
+    """The plant's model (song2025, clearance 17 um, ``changes`` applied) at ``rpm``, its
+    static equilibrium under the first torques, and runs of it at any step."""
+
+    def __init__(self, rpm: float, light: bool, changes: dict | None) -> None:
+        self.c = 17e-6
+        p = song2025().replace(**{"bearing.clearance_m": self.c, **(changes or {})})
+        self.m = build_model(p)
+        d = Drive.from_params(p, speed_rpm=rpm)
+        if light:
+            d = dataclasses.replace(d, input_torque_mean_Nm=20.0, load_torque_mean_Nm=20.0,
+                                    input_torque_amplitude_Nm=10.0,
+                                    load_torque_amplitude_Nm=10.0)
+        self.d = d
+        self.y0 = static_equilibrium(self.m, d.input_torque_mean_Nm, d.load_torque_mean_Nm)
+
+    def run(self, y0, t0, n, phi, h):
+        """``n`` samples from state ``y0`` at time ``t0`` and angle ``phi`` at step ``h``:
+        (end state, end angle, states, aux, accelerations per sample, RK4 steps per sample)."""
+        segs, phi_end = segment_table(self.d, t0, n, DT_S, phi)
+        k = segs.shape[0]
+        y1 = y0.copy()
+        states, aux, acc = np.empty((k, N_STATE)), np.empty((k, N_AUX)), np.empty((k, 4))
+        m = self.m
+        steps = run_segments(y1, segs, m.P, m.comp_p, m.comp_g, self.c, h, aux, states, acc)
+        return y1, phi_end, states, aux, acc, steps / k
+
+
 def spread(rpm: float, seconds: float, light: bool, changes: dict | None = None) -> dict:
     """End positions (um) from one settled state at each step, and the steps per sample;
     ``changes``: parameters that differ from song2025 (dotted names, SI)."""
-    c = 17e-6
-    p = song2025().replace(**{"bearing.clearance_m": c, **(changes or {})})
-    m = build_model(p)
-    d = Drive.from_params(p, speed_rpm=rpm)
-    if light:
-        d = dataclasses.replace(d, input_torque_mean_Nm=20.0, load_torque_mean_Nm=20.0,
-                                input_torque_amplitude_Nm=10.0, load_torque_amplitude_Nm=10.0)
-    y = static_equilibrium(m, d.input_torque_mean_Nm, d.load_torque_mean_Nm)
+    plant = _Plant(rpm, light, changes)
+    y = plant.y0
 
     def run(y0, t0, n, phi, h, out=None):
-        segs, phi_end = segment_table(d, t0, n, DT_S, phi)
-        k = segs.shape[0]
-        y1 = y0.copy()
-        aux = np.empty((k, N_AUX))
-        acc = np.empty((k, 4))
-        steps = run_segments(y1, segs, m.P, m.comp_p, m.comp_g, c, h, aux,
-                             np.empty((k, N_STATE)), acc)
+        y1, phi_end, _, aux, acc, per_sample = plant.run(y0, t0, n, phi, h)
         if out is not None:
             out[h] = (aux, acc)
-        return y1, phi_end, steps / k
+        return y1, phi_end, per_sample
 
     y_set, phi, _ = run(y, 0.0, int(0.5 / DT_S), 0.0, STEPS_S[0])
     n = int(round(seconds / DT_S))
@@ -98,24 +114,13 @@ def horizons(rpm: float, starts: int, light: bool, changes: dict | None = None,
     gap is the plant's own numerical uncertainty: a filter cannot be asked to predict a
     cycle closer than that. Also the growth rate (1/s) of a 1 nm offset of x_p over 30 ms
     (a finite-time Lyapunov exponent: negative where the vibration forgets a disturbance)."""
-    c = 17e-6
-    p = song2025().replace(**{"bearing.clearance_m": c, **(changes or {})})
-    m = build_model(p)
-    d = Drive.from_params(p, speed_rpm=rpm)
-    if light:
-        d = dataclasses.replace(d, input_torque_mean_Nm=20.0, load_torque_mean_Nm=20.0,
-                                input_torque_amplitude_Nm=10.0, load_torque_amplitude_Nm=10.0)
-    y = static_equilibrium(m, d.input_torque_mean_Nm, d.load_torque_mean_Nm)
+    plant = _Plant(rpm, light, changes)
 
     def run(y0, t0, n, phi, h):
-        segs, phi_end = segment_table(d, t0, n, DT_S, phi)
-        k = segs.shape[0]
-        y1, states = y0.copy(), np.empty((k, N_STATE))
-        run_segments(y1, segs, m.P, m.comp_p, m.comp_g, c, h, np.empty((k, N_AUX)), states,
-                     np.empty((k, 4)))
+        y1, phi_end, states, *_ = plant.run(y0, t0, n, phi, h)
         return y1, phi_end, states[:, :4]
 
-    y_t, phi, _ = run(y, 0.0, int(0.5 / DT_S), 0.0, STEPS_S[0])
+    y_t, phi, _ = run(plant.y0, 0.0, int(0.5 / DT_S), 0.0, STEPS_S[0])
     t, n = 0.5, int(round(max(HORIZONS_S) / DT_S))
     at = [int(round(hz / DT_S)) - 1 for hz in HORIZONS_S]
     gaps = {h: [] for h in steps_s}

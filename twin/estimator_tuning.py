@@ -270,7 +270,8 @@ class EstimatorTuning:
     (``estimator_health.white_noise_lag1``); white noise then reads about 0 at any cycle
     length. Without it: -0.02 to -0.04 at 100-sample cycles; on 20-sample blocks from a
     DAQ (3500 rpm, plant equal to the model, tracked to 0.02 um) -0.13 to -0.20, health
-    ``degraded`` 63 % of the time and the prior published; at 10-sample cycles (6000 rpm)
+    ``ok`` only 45 % of the time and the prior published (tests/unit/twin/test_estimator.py
+    ``test_short_blocks_from_a_daq_are_white_and_ok``); at 10-sample cycles (6000 rpm)
     -0.17 to -0.22."""
     nis_recover_ratio: float = 4.0
     """A windowed NIS ratio above this re-inflates the covariance (``recovering``)."""
