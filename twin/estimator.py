@@ -14,8 +14,10 @@ sigma point in one compiled call, ``parallel_kernels.propagate_points``, process
 before). The update uses *every* sample of the cycle, the stacked whitened measurement
 projected on the span of the points' predicted samples (``estimator_update.project_on_span``:
 exactly the stacked update for the unscented linearisation, by filterpy's update on N
-values). The residual outside the span, which no state explains, estimates the sensor noise
-(R adapts) and enters the innovations' log-likelihood (``log_likelihood``).
+values). Each channel's mean over the cycle enters as a row of its own, less the sensor
+offset learnt so far and noisier by what is not known of it (``twin.estimator_offsets``). The
+residual outside the span, which no state explains, estimates the sensor noise (R adapts) and
+enters the innovations' log-likelihood (``log_likelihood``).
 
 Derived virtual sensors (``twin.estimator_outputs``): the unscented transform of the model's
 outputs through the posterior. Safety (``twin.estimator_safety``, ``estimator_health``):
@@ -218,29 +220,6 @@ class VirtualSensor(FilterLifecycle):
 
     # -- one cycle -----------------------------------------------------------------------------
 
-    def _use_points(self, kind: str) -> None:
-        """Switch to the filter of another sigma-point set, carrying the state over."""
-        new, old = self._filters[kind], self.ukf
-        if new is not old:
-            new.x, new.P = old.x.copy(), old.P.copy()
-            new.x_prior, new.P_prior = old.x_prior.copy(), old.P_prior.copy()
-            self.ukf = new
-
-    @property
-    def points_kind(self) -> str:
-        return next(k for k, f in self._filters.items() if f is self.ukf)
-
-    def _points_for_cycle(self) -> str:
-        """The start-up's points, then the clearance posterior's (``EstimatorTuning.
-        settled_points``); in rattle, where the prior is published, the cheap set."""
-        tu = self.tuning
-        if self._starting:
-            return tu.startup_sigma_points
-        if self._rattle_left:
-            return tu.sigma_points
-        return tu.settled_points(math.sqrt(max(float(self.ukf.P[I_THETA, I_THETA]), 0.0)),
-                                 self.ukf is self._filters[tu.wide_sigma_points])
-
     def _contract(self, points: np.ndarray) -> None:
         """Bound the propagated points' spread (``estimator_safety.contract_points``)."""
         ukf = self.ukf
@@ -253,6 +232,7 @@ class VirtualSensor(FilterLifecycle):
         """The prior across ``segs``; False after a numerical failure (then re-inflated)."""
         ukf = self.ukf
         dt = float(segs[:, SEG_H].sum())
+        self.offsets.predict(dt)
         x_keep, p_keep = ukf.x.copy(), ukf.P.copy()
         try:
             ukf.Q = np.zeros((self.dim_x, self.dim_x))
@@ -288,10 +268,20 @@ class VirtualSensor(FilterLifecycle):
         # whitened: R = I, so the projection below keeps every sample's information
         hw = (self._pred_acc / sig).reshape(n_pts, -1)[:, mask]
         zw = (np.where(ok, block, 0.0) / sig).ravel()[mask]
-        z, hz, e_perp, basis = project_on_span(hw, zw, ukf.Wm)
+        rows = None
+        if tu.channel_offsets_free:  # in rattle the means as they are (see the tuning)
+            hw, zw, rows = self.offsets.split(hw, zw, ok, mask, sig, bool(self._rattle_left))
+        z, hz, e_perp, basis = project_on_span(hw, zw, ukf.Wm, rows and rows.basis)
+        span = z.size
+        r_diag = np.full(span, tempering(tu.startup_noise_inflation,
+                                         self._count * self.sample_period_s, tu.startup_s))
+        if rows is not None:
+            # each channel's mean, less the offset's, noisier by what is not known of it
+            basis = np.hstack([basis, rows.basis])  # what white noise loses (whiteness check)
+            z, hz = np.append(z, rows.z), np.hstack([hz, rows.h])
+            r_diag = np.append(r_diag, r_diag[0] + rows.var)
         dof = z.size
-        ukf.update(z, R=tempering(tu.startup_noise_inflation, self._count * self.sample_period_s,
-                                      tu.startup_s) * np.eye(dof), hx=lambda _s: hz)
+        ukf.update(z, R=np.diag(r_diag), hx=lambda _s: hz)
         nis = float(ukf.y @ ukf.SI @ ukf.y)
         ratio = nis / dof
         cnt.updates += 1
@@ -301,8 +291,9 @@ class VirtualSensor(FilterLifecycle):
             # at start much of the misfit is the state's, not the sensor's: capped
             capped = self._starting and self._cap_noise
             cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2 if capped else np.inf
-            adapt_noise_variance(self.noise_var, e_perp, ok, mask, dof / m, tu.noise_adapt_rate,
-                                 tu.noise_floor_m_per_s2 ** 2, cap * cap)
+            adapt_noise_variance(self.noise_var, e_perp, ok, mask, span / m,
+                                 tu.noise_adapt_rate, tu.noise_floor_m_per_s2 ** 2, cap * cap,
+                                 0 if rows is None else 1)
         if not (self._recovering_left or self._starting) and dof < 0.5 * m:
             self.whiteness.add(e_perp, mask, ok.shape,
                                basis if tu.whiteness_span_correction else None)
@@ -325,6 +316,8 @@ class VirtualSensor(FilterLifecycle):
             self._consider_step()
             self._rejected_in_a_row = 0
             self.monitor.add(ratio)
+            if rows is not None and not (self._rattle_left or self._recovering_left):
+                self.offsets.learn(rows, sig, (ukf.SI @ ukf.y)[span:], np.diag(ukf.SI)[span:])
             ukf.P = symmetric_positive(ukf.P)
             self.log_likelihood += stacked_log_likelihood(nis, e_perp, ukf.S, self.noise_var, ok)
         if self._recovering_left > 0:

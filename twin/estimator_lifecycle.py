@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .estimator_health import (
@@ -22,6 +24,7 @@ from .estimator_health import (
     ResidualWhiteness,
     RestartSettling,
 )
+from .estimator_offsets import ChannelOffsets
 from .estimator_safety import carried_over, reinflated
 from .layout import SEG_TIN0, SEG_TL0
 from .model import N_STATE
@@ -53,6 +56,8 @@ class FilterLifecycle:
         self.monitor = NisMonitor(tu.nis_window_updates)
         self.whiteness = ResidualWhiteness(tu.nis_window_updates)
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
+        self.offsets = ChannelOffsets(DIM_Z, tu.accel_offset_prior_std_m_per_s2,
+                                      tu.accel_offset_walk_m_per_s2_per_sqrt_s)
         self._cap_noise = True  # while starting (see EstimatorTuning.startup_noise_std_cap)
         self.log_likelihood = 0.0
         self._rejected_in_a_row = self._recovering_left = 0
@@ -77,7 +82,8 @@ class FilterLifecycle:
         their posterior, grown by their walks over the gap (``carried_over``), and the noise
         learnt is kept (capped while starting only if within the cap)."""
         x_old, p_old, noise_var = self.ukf.x.copy(), self.ukf.P.copy(), self.noise_var
-        keep, tu = (self.last_estimate, self.log_likelihood, self.mismatch), self.tuning
+        keep, tu = (self.last_estimate, self.log_likelihood, self.mismatch,
+                    self.offsets), self.tuning
         self.reset()
         if not (np.isfinite(x_old).all() and np.isfinite(p_old).all()):
             return
@@ -86,7 +92,7 @@ class FilterLifecycle:
         ukf.x, ukf.P = carried_over(ukf.x, ukf.P, x_old, p_old, I_THETA, walk_var,
                                     self.prior_std()[I_THETA:] ** 2)
         ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
-        self.last_estimate, self.log_likelihood, self.mismatch = keep
+        self.last_estimate, self.log_likelihood, self.mismatch, self.offsets = keep
         cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2
         self.noise_var, self._cap_noise = noise_var, bool(np.all(noise_var <= cap * cap))
 
@@ -103,10 +109,12 @@ class FilterLifecycle:
     def _restart(self, seg: np.ndarray) -> None:
         """Start again from the prior, settled under ``seg``'s inputs, keeping the likelihood
         and the noise learnt (then uncapped: a misfit that outlived a start is no start's)."""
-        keep = (self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch)
+        keep = (self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch,
+                self.offsets)
         c = self.tuning.clearance_prior_m
         self.reset(static_equilibrium(self.model, seg[SEG_TIN0], seg[SEG_TL0], c))
-        self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch = keep
+        (self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch,
+         self.offsets) = keep
         self._cap_noise = False
         self._presettle(seg)
         self.settling.start()
@@ -126,3 +134,27 @@ class FilterLifecycle:
         """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
         self._advance_alone(self.ukf.x, settling_segments(seg, self.tuning.presettle_s))
 
+    # -- the sigma points of each phase ----------------------------------------------------
+
+    def _use_points(self, kind: str) -> None:
+        """Switch to the filter of another sigma-point set, carrying the state over."""
+        new, old = self._filters[kind], self.ukf
+        if new is not old:
+            new.x, new.P = old.x.copy(), old.P.copy()
+            new.x_prior, new.P_prior = old.x_prior.copy(), old.P_prior.copy()
+            self.ukf = new
+
+    @property
+    def points_kind(self) -> str:
+        return next(k for k, f in self._filters.items() if f is self.ukf)
+
+    def _points_for_cycle(self) -> str:
+        """The start-up's points, then the clearance posterior's (``EstimatorTuning.
+        settled_points``); in rattle, where the prior is published, the cheap set."""
+        tu = self.tuning
+        if self._starting:
+            return tu.startup_sigma_points
+        if self._rattle_left:
+            return tu.sigma_points
+        return tu.settled_points(math.sqrt(max(float(self.ukf.P[I_THETA, I_THETA]), 0.0)),
+                                 self.ukf is self._filters[tu.wide_sigma_points])

@@ -273,6 +273,19 @@ class EstimatorTuning:
     ``ok`` only 45 % of the time and the prior published (tests/unit/twin/test_estimator.py
     ``test_short_blocks_from_a_daq_are_white_and_ok``); at 10-sample cycles (6000 rpm)
     -0.17 to -0.22."""
+    channel_offsets_free: bool = True
+    """Learn an offset per accelerometer channel (a sensor bias, its thermal drift, gravity
+    on a DC-coupled sensor) instead of assuming none (``twin.estimator_offsets``): each
+    channel's mean over a cycle enters the update less the offset learnt, noisier by its
+    uncertainty. Without it (3500 rpm, plant equal to the model, 0.5 m/s^2 on every channel)
+    health read ``degraded`` 90 % of the time and the twin published its prior, unless
+    ``twin calibrate`` had fitted the bias. The offsets are not learnt in rattle nor while
+    recovering (the model's means are not the plant's there); in rattle the means count as
+    they are: dropped, a start in rattle at 6000 rpm published centres 4 mm off."""
+    accel_offset_prior_std_m_per_s2: float = 10.0
+    """Prior std of each channel's offset: gravity on a DC-coupled sensor, or a bias."""
+    accel_offset_walk_m_per_s2_per_sqrt_s: float = 1e-3
+    """Random walk of the offsets (thermal drift)."""
     nis_recover_ratio: float = 4.0
     """A windowed NIS ratio above this re-inflates the covariance (``recovering``)."""
     parameter_drift_sigmas: float = 3.0
@@ -337,6 +350,10 @@ class EstimatorTuning:
         _check("merwe_beta", self.merwe_beta, 0.0, 10.0, lo_open=False)
         _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)
         _check("sigma_max_step_s", self.sigma_max_step_s, 1e-8, 1e-4, hi_open=False)
+        _check("accel_offset_prior_std_m_per_s2", self.accel_offset_prior_std_m_per_s2, 0.0,
+               1e4, False, False)
+        _check("accel_offset_walk_m_per_s2_per_sqrt_s",
+               self.accel_offset_walk_m_per_s2_per_sqrt_s, 0.0, 1e3, False, False)
         _check("reference_max_step_s", self.reference_max_step_s, 0.0, 1e-4, False, False)
         _check("sigma_refine_shift_m", self.sigma_refine_shift_m, 0.0, 1e-3, lo_open=False)
         if not 1 <= self.sigma_refine_hold_cycles <= 100000:

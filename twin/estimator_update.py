@@ -16,7 +16,8 @@ NOISE_RATIO_CAP = 9.0
 not blind the filter for seconds."""
 
 
-def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
+def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray,
+                    outside: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A whitened stacked measurement (R = I) reduced to the span of the sigma points'
     predictions, without losing information about the state.
@@ -27,11 +28,16 @@ def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
     and covariance as the update on all m values: S^-1 = (I - QQ^T) + Q (A + I)^-1 Q^T, and
     the cross-covariance has no part outside Q. Returns (Q^T z, hw Q, the residual outside
     the span, Q); the residual's squared norm is the rest of the stacked NIS, with m - r
-    degrees of freedom.
+    degrees of freedom. ``outside`` (m, d): an orthonormal basis already taken out of ``hw``
+    and ``zw`` (``split_channel_offsets``); Q is then made orthogonal to it (the deviations'
+    weighted sum is zero, so Q's last column is any direction orthogonal to the others).
     """
     m = zw.size
     zbar = wm @ hw
-    if m > hw.shape[0]:
+    if outside is not None and m > hw.shape[0] + outside.shape[1]:
+        basis, _ = np.linalg.qr(np.hstack([outside, (hw - zbar).T]))
+        basis = basis[:, outside.shape[1]:]
+    elif m > hw.shape[0]:
         basis, _ = np.linalg.qr((hw - zbar).T)
     else:
         basis = np.eye(m)
@@ -40,23 +46,49 @@ def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray
     return zw @ basis, hw @ basis, e - basis @ e_par, basis
 
 
+def split_channel_offsets(hw: np.ndarray, zw: np.ndarray, channel: np.ndarray, n_ch: int
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                     np.ndarray, np.ndarray, np.ndarray]:
+    """The whitened stacked measurement split into each channel's mean over the cycle (its
+    DC row) and the rest, for a per-channel offset that enters only the means
+    (``twin.estimator_offsets``).
+
+    ``hw`` (N, m): every point's predicted measurement; ``zw`` (m,): the measurement;
+    ``channel`` (m,): each value's channel. With D the channels' unit constant vectors
+    (columns 1/sqrt(n_c) on channel c's samples), returns (hw and zw with their channel
+    means off, D, D^T zw, hw D, the channels with samples, their sample counts). An offset
+    b_c adds b_c sqrt(n_c) to channel c's DC row and nothing to the rest: with a flat prior
+    on it, dropping the DC rows is the exact marginal likelihood.
+    """
+    onehot = (channel[:, None] == np.arange(n_ch)[None, :]).astype(np.float64)
+    counts = onehot.sum(axis=0)
+    used = counts > 0
+    onehot, counts = onehot[:, used], counts[used]
+    z_mean, h_mean = (zw @ onehot) / counts, (hw @ onehot) / counts
+    root = np.sqrt(counts)
+    return (hw - (h_mean @ onehot.T), zw - onehot @ z_mean, onehot / root, z_mean * root,
+            h_mean * root, np.flatnonzero(used), counts)
+
+
 def adapt_noise_variance(noise_var: np.ndarray, e_perp: np.ndarray, ok: np.ndarray,
                          mask: np.ndarray, span_share: float, rate: float,
-                         floor_var: float, ceiling_var: float = np.inf) -> None:
+                         floor_var: float, ceiling_var: float = np.inf,
+                         removed_per_channel: int = 0) -> None:
     """Update the per-channel noise variances in place from the whitened residual outside the
     span (``project_on_span``): its mean square per degree of freedom is 1 when R is right.
 
     ``ok`` (k, channels) says which samples were used, ``mask`` is its ravel, ``span_share``
     r / m the share of the degrees of freedom the span took. Each channel's ratio is capped at
     ``NOISE_RATIO_CAP`` and enters an exponential mean with weight ``rate``; the variances
-    stay within ``floor_var`` and ``ceiling_var``.
+    stay within ``floor_var`` and ``ceiling_var``. ``removed_per_channel``: degrees of
+    freedom each channel lost before the span (``split_channel_offsets``: 1).
     """
     if span_share >= 0.5:
         return  # too few samples outside the span to say anything
     n_ch = noise_var.size
     ch = np.broadcast_to(np.arange(n_ch), ok.shape).ravel()[mask]
     sq = np.bincount(ch, weights=e_perp * e_perp, minlength=n_ch)
-    n = np.bincount(ch, minlength=n_ch) * (1.0 - span_share)
+    n = np.bincount(ch, minlength=n_ch) * (1.0 - span_share) - removed_per_channel
     has = n >= 4
     ratio = np.minimum(sq[has] / n[has], NOISE_RATIO_CAP)
     noise_var[has] *= (1.0 - rate) + rate * ratio

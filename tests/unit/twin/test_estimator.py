@@ -650,6 +650,38 @@ def test_short_blocks_from_a_daq_are_white_and_ok(model):
     assert late[True] >= 0.9 > late[False]
 
 
+def test_a_biased_sensor_reads_as_an_unbiased_one(model):
+    """Offsets of 0.5 to 9.81 m/s^2 per channel (a bias, or gravity on a DC-coupled sensor),
+    uncalibrated: with the channels' offsets learnt (``channel_offsets_free``, to 0.01 m/s^2
+    within 1.2 s) the twin tracks as on the unbiased sensor with the same noise draws; without, the
+    same data read ``degraded`` throughout and the twin publishes its prior."""
+    bias = (0.5, -9.81, 2.0, 1.0)
+    runs = {}
+    for free, sensor in ((True, None), (True, SensorModel(bias_m_per_s2=bias)),
+                         (False, SensorModel(bias_m_per_s2=bias))):
+        segs, t_ns, acc, truth, torques = plant_stream(17e-6, 3500.0, 1.2, sensor=sensor)
+        tu = dataclasses.replace(EstimatorTuning(), channel_offsets_free=free)
+        est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
+        ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
+        s = score(ests, truth, 17e-6, 0.6)
+        s["ok"] = np.mean([x.health == "ok" for x in ests if x.t_ns >= 0.6e9])
+        runs[(free, sensor is not None)] = (s, ests, est)
+        print("offsets free", free, "biased", sensor is not None, s,
+              "offsets seen", est.offsets.mean)
+    (clean, c_ests, _), (biased, b_ests, b_est) = runs[(True, False)], runs[(True, True)]
+    assert biased["c_err"] < 0.35e-6 and biased["l_rms"] < 0.1e-6 and biased["ok"] >= 0.9
+    assert biased["c_cov"] >= 0.9 and biased["l_cov"] >= 0.9
+    # the same draws give the same estimates after the start-up, within a tenth of their
+    # sigma (the sensor chain of a non-default sensor rounds differently, which the start-up
+    # amplifies to 0.015 um at most)
+    diff = np.subtract([x.bearing_clearance_m for x in b_ests if x.t_ns >= 0.6e9],
+                       [x.bearing_clearance_m for x in c_ests if x.t_ns >= 0.6e9])
+    assert np.abs(diff).max() < 0.1 * clean["c_std"]
+    np.testing.assert_allclose(b_est.offsets.mean, bias, atol=0.01)  # learnt
+    blind = runs[(False, True)][0]
+    assert blind["ok"] < 0.5 or blind["c_err"] > 1e-6
+
+
 def test_a_start_up_misfit_is_not_learnt_as_sensor_noise():
     """Plant and twin both with an STE 1.25 times the nominal (what ``twin calibrate`` finds
     on such a gearbox): the first updates miss by far more than the sensor noise. Learnt as

@@ -27,7 +27,11 @@ from twin.estimator_ukf import (
     PropagatedPoints,
     robust_sqrt,
 )
-from twin.estimator_update import adapt_noise_variance, consider_update, project_on_span
+from twin.estimator_update import (
+    adapt_noise_variance,
+    consider_update,
+    project_on_span,
+)
 from twin.model import build_model
 from twin.params import ParameterError, SystemParams, song2025
 from twin.simulation import segment_table
@@ -202,6 +206,69 @@ def test_projected_update_is_the_full_stacked_update():
     np.testing.assert_allclose(x_proj, x_full, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(p_proj, p_full, rtol=1e-8, atol=1e-12)
     assert nis_proj + float(e_perp @ e_perp) == pytest.approx(nis_full, rel=1e-9)
+
+
+@pytest.mark.parametrize("prior_std", [100.0, 3.0, 0.2])
+def test_offset_rows_give_the_update_of_a_filter_with_offset_states(prior_std):
+    """40 samples on each of 4 channels of a 5-state linear model, each channel offset by a
+    constant of prior std ``prior_std`` about a guess: the update on the span plus one row
+    per channel mean (``ChannelOffsets.split``, the offset's mean off and its variance
+    added, ``ChannelOffsets.learn`` after) gives the posterior of x, and of the offsets, that
+    a second implementation gives: the plain stacked update of all 160 values with the four
+    offsets as states. With a flat prior (std 1e4, where the augmented update's own
+    arithmetic fails), whatever offsets are added to the data, x's posterior does not move."""
+    from twin.estimator_offsets import ChannelOffsets
+
+    rng = np.random.default_rng(11)
+    n, k, ch = 5, 40, 4
+    m = k * ch
+    channel = np.tile(np.arange(ch), k)  # raveled (k, ch), as the filter's samples
+    h_mat = rng.normal(size=(m, n)) + 0.5 * rng.normal(size=(1, n))  # with a DC part
+    a = rng.normal(size=(n, n))
+    p0 = a @ a.T + np.eye(n)
+    x0 = rng.normal(size=n)
+    guess = np.array([0.3, -1.0, 0.0, 2.0])
+    offsets = guess + prior_std * np.array([0.7, -1.5, 1.2, 0.1])
+    z = h_mat @ rng.normal(size=n) + rng.normal(size=m) + offsets[channel]
+    sig = np.ones(ch)  # z is whitened already
+
+    def with_rows(z, prior_std=prior_std):
+        pts = CachedSimplexSigmaPoints(n)
+        ukf = BatchedUKF(n, m, 1.0, hx=None, fx=lambda s, dt: s, points=pts)
+        ukf.x, ukf.P, ukf.Q = x0.copy(), p0.copy(), np.zeros((n, n))
+        ukf.predict()
+        off = ChannelOffsets(ch, prior_std, 0.0)
+        off.mean[:] = guess
+        ok = np.ones((k, ch), dtype=bool)
+        hw, zw, rows = off.split(ukf.sigmas_f @ h_mat.T, z, ok, ok.ravel(), sig)
+        zp, hz, e_perp, q = project_on_span(hw, zw, ukf.Wm, rows.basis)
+        assert np.abs(np.hstack([q, rows.basis]).T @ e_perp).max() < 1e-9  # outside both
+        zs, hs = np.append(zp, rows.z), np.hstack([hz, rows.h])
+        ukf.update(zs, R=np.diag(np.append(np.ones(zp.size), 1.0 + rows.var)),
+                   hx=lambda _s: hs)
+        off.learn(rows, sig, (ukf.SI @ ukf.y)[zp.size:], np.diag(ukf.SI)[zp.size:])
+        return ukf.x.copy(), ukf.P.copy(), off
+
+    # the second implementation: x augmented with the four offsets, all 160 values at once
+    h_aug = np.hstack([h_mat, (channel[:, None] == np.arange(ch)).astype(float)])
+    p_aug = np.zeros((n + ch, n + ch))
+    p_aug[:n, :n], p_aug[n:, n:] = p0, prior_std ** 2 * np.eye(ch)
+    x_aug = np.append(x0, guess)
+    s_mat = h_aug @ p_aug @ h_aug.T + np.eye(m)
+    gain = p_aug @ h_aug.T @ np.linalg.inv(s_mat)
+    x_ref = x_aug + gain @ (z - h_aug @ x_aug)
+    p_ref = p_aug - gain @ s_mat @ gain.T
+
+    x1, p1, off = with_rows(z)
+    np.testing.assert_allclose(x1, x_ref[:n], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(p1, p_ref[:n, :n], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(off.mean, x_ref[n:], rtol=1e-5, atol=1e-6 * prior_std)
+    np.testing.assert_allclose(off.var, np.diag(p_ref)[n:], rtol=1e-4)
+    if prior_std == 100.0:
+        xf, pf, _ = with_rows(z, 1e4)
+        x2, p2, _ = with_rows(z + np.array([-50.0, 9.81, 0.0, 3.3])[channel], 1e4)
+        np.testing.assert_allclose(x2, xf, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(p2, pf, rtol=1e-6, atol=1e-9)
 
 
 def test_consider_update_is_the_joseph_form_of_its_gain():
