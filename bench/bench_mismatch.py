@@ -123,6 +123,10 @@ def cases() -> list[Case]:
     c.append(Case("run-up 1000-3500 rpm", speed_rpm=1000.0, profile="runup",
                   to_speed_rpm=3500.0))
     c.append(Case("load steps", profile="steps"))
+    c.append(Case("accel offsets 0.5, -9.81, 2, 1", sensor_flags=["--accel-bias",
+                                                                   "0.5,-9.81,2,1"]))
+    c.append(Case("K_b x1.2, 300 rpm", [_kb(1.2)], speed_rpm=300.0))
+    c.append(Case("driven support x0.8, 800 rpm", _support(0.8), speed_rpm=800.0))
     return c
 
 
