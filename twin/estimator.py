@@ -271,7 +271,8 @@ class VirtualSensor(FilterLifecycle):
         rows = None
         if tu.channel_offsets_free:  # in rattle the means as they are (see the tuning)
             hw, zw, rows = self.offsets.split(hw, zw, ok, mask, sig, bool(self._rattle_left))
-        z, hz, e_perp, basis = project_on_span(hw, zw, ukf.Wm, rows and rows.basis)
+        z, hz, e_perp, basis = project_on_span(hw, zw, ukf.Wm,
+                                               None if rows is None else rows.basis)
         span = z.size
         r_diag = np.full(span, tempering(tu.startup_noise_inflation,
                                          self._count * self.sample_period_s, tu.startup_s))

@@ -280,8 +280,9 @@ class EstimatorTuning:
     uncertainty. Without it (3500 rpm, plant equal to the model, 0.5 m/s^2 on every channel)
     health read ``degraded`` 90 % of the time and the twin published its prior, unless
     ``twin calibrate`` had fitted the bias. The offsets are not learnt in rattle nor while
-    recovering (the model's means are not the plant's there); in rattle the means count as
-    they are: dropped, a start in rattle at 6000 rpm published centres 4 mm off."""
+    recovering (the model's means are not the plant's there); in rattle the means count
+    less the offsets learnt, with no variance added (dropped there, a start in rattle at
+    6000 rpm published centres 4 mm off)."""
     accel_offset_prior_std_m_per_s2: float = 10.0
     """Prior std of each channel's offset: gravity on a DC-coupled sensor, or a bias."""
     accel_offset_walk_m_per_s2_per_sqrt_s: float = 1e-3

@@ -30,11 +30,12 @@ def project_on_span(hw: np.ndarray, zw: np.ndarray, wm: np.ndarray,
     the span, Q); the residual's squared norm is the rest of the stacked NIS, with m - r
     degrees of freedom. ``outside`` (m, d): an orthonormal basis already taken out of ``hw``
     and ``zw`` (``split_channel_offsets``); Q is then made orthogonal to it (the deviations'
-    weighted sum is zero, so Q's last column is any direction orthogonal to the others).
+    weighted sum is zero, so Q's last column is any direction orthogonal to the others), and
+    on a cycle with m <= N + d it is the whole rest (m - d columns).
     """
     m = zw.size
     zbar = wm @ hw
-    if outside is not None and m > hw.shape[0] + outside.shape[1]:
+    if outside is not None and m > outside.shape[1]:
         basis, _ = np.linalg.qr(np.hstack([outside, (hw - zbar).T]))
         basis = basis[:, outside.shape[1]:]
     elif m > hw.shape[0]:

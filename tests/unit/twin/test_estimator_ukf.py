@@ -208,19 +208,21 @@ def test_projected_update_is_the_full_stacked_update():
     assert nis_proj + float(e_perp @ e_perp) == pytest.approx(nis_full, rel=1e-9)
 
 
-@pytest.mark.parametrize("prior_std", [100.0, 3.0, 0.2])
-def test_offset_rows_give_the_update_of_a_filter_with_offset_states(prior_std):
+@pytest.mark.parametrize(("prior_std", "k"), [(100.0, 40), (3.0, 40), (0.2, 40), (3.0, 2)])
+def test_offset_rows_give_the_update_of_a_filter_with_offset_states(prior_std, k):
     """40 samples on each of 4 channels of a 5-state linear model, each channel offset by a
     constant of prior std ``prior_std`` about a guess: the update on the span plus one row
     per channel mean (``ChannelOffsets.split``, the offset's mean off and its variance
     added, ``ChannelOffsets.learn`` after) gives the posterior of x, and of the offsets, that
     a second implementation gives: the plain stacked update of all 160 values with the four
     offsets as states. With a flat prior (std 1e4, where the augmented update's own
-    arithmetic fails), whatever offsets are added to the data, x's posterior does not move."""
+    arithmetic fails), whatever offsets are added to the data, x's posterior does not move.
+    Also on a cycle of 2 samples per channel (8 values: fewer than the points plus the four
+    means, where the span is the whole rest)."""
     from twin.estimator_offsets import ChannelOffsets
 
     rng = np.random.default_rng(11)
-    n, k, ch = 5, 40, 4
+    n, ch = 5, 4
     m = k * ch
     channel = np.tile(np.arange(ch), k)  # raveled (k, ch), as the filter's samples
     h_mat = rng.normal(size=(m, n)) + 0.5 * rng.normal(size=(1, n))  # with a DC part
