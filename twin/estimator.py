@@ -350,6 +350,7 @@ class VirtualSensor(FilterLifecycle):
         cnt.predict_wall_s += t1 - t0
         if predicted:
             self._update(acc_block)
+            self._watch_drift()
         cnt.update_wall_s += time.perf_counter() - t1
         return self._derived(segs[-1], t_ns)
 
@@ -367,10 +368,12 @@ class VirtualSensor(FilterLifecycle):
         ``estimator_health.MISMATCH_WINDOW_S``)."""
         return bool(self._rattle_left) or self.mismatch.lost
 
-    def _evidence(self) -> Health:
-        """What the filter's innovations, steps and parameters say of it now."""
+    def _evidence(self, drift: bool = True) -> Health:
+        """What the filter's innovations, steps and parameters say of it now (``drift``:
+        also its slow states' drift test)."""
         tu = self.tuning
-        if self._recovering_left > 0 or self.settling.active or self._starting:
+        if (self._recovering_left > 0 or self.settling.active or self._starting
+                or (drift and (self._drift_left > 0 or self._drifting))):
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded
@@ -403,7 +406,8 @@ class VirtualSensor(FilterLifecycle):
         mean, std = weighted_moments(aux, ukf.Wm, ukf.Wc)
         evidence = self._evidence()
         if not self._starting or self.settling.active:  # a restart's start counts
-            self.mismatch.add(evidence is not Health.OK)
+            # a drift alone is a filter still converging on the plant, not missing it
+            self.mismatch.add(self._evidence(drift=False) is not Health.OK)
         # the lognormal's own moments, not the points': with ln c as wide as its prior (no
         # data can bound it in rattle) a few points' e^theta swung 12 +- 5 to 35 +- 107 um
         # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)

@@ -35,7 +35,9 @@ class Health(StrEnum):
     """The covariance was re-inflated after a divergence, or the filter is still starting
     (its first ``startup_s`` after a reset, where the tempered updates leave the mean far
     behind the shrinking uncertainty: a K_b x1.25 plant read 5.9 +- 1.1 um against 17 at
-    0.05 s); the estimate is still published, with its uncertainty."""
+    0.05 s), or the clearance and the parameters move further than their covariance allows
+    (``SlowStateDrift``: still converging, at a sigma that understates how far off they
+    are); the estimate is still published, with its uncertainty."""
 
 
 class NisMonitor:
@@ -141,6 +143,8 @@ class FilterCounters:
     """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
     reference_skips: int = 0
     """Predictions without the reference's correction (its shift out of bounds)."""
+    drift_inflations: int = 0
+    """Re-inflations of the slow states' covariance by their drift test (``SlowStateDrift``)."""
     fine_step_cycles: int = 0
     """Predictions on the halved sigma-point step (``twin.step_control``)."""
     wide_point_cycles: int = 0
@@ -222,3 +226,54 @@ class MismatchWindow:
             self.lost = True
         elif self._bad <= self._leave and len(self._flags) == self._flags.maxlen:
             self.lost = False
+
+
+class SlowStateDrift:
+    """Whether the slow states (ln c and the parameters in the state) move more than their
+    covariance allows: a martingale test. In a consistent filter each update moves the mean
+    by K y, whose covariance is what the update takes off P, so from update a to update k
+    the mean moves by d with covariance V = sum (P_prior - P_post) over the updates between
+    (a random walk adds to P_prior without moving the mean). ``ratio`` is d^T V^+ d per
+    degree of freedom (V's rank): about 1 or below when consistent, growing with the window
+    when a state drifts steadily toward a value its own sigma said it could not reach.
+
+    Measured (1 s window, from the end of the start-up): 0.03-0.84 at most on plants equal
+    to the model at 300 and 3500 rpm; 8.5 (median) to 33 at 300 rpm with K_b x1.2, where the
+    start-up had left the STE amplitude 0.12 prior sigma off at a posterior sigma of 0.004,
+    relaxing by about one of those per 0.1 s, and the centre distance 2 sigma off for
+    seconds while every innovation test read ``ok``."""
+
+    def __init__(self, window: int, min_updates: int, n: int) -> None:
+        self.window, self.min_updates = max(int(window), 1), max(int(min_updates), 1)
+        self._x = np.zeros((self.window + 1, n))
+        self._removed = np.zeros((self.window + 1, n, n))
+        self.count = 0
+        self.moved = np.zeros(n)
+        """How far each state moved over the window, as of the last ``ratio``."""
+
+    def add(self, x: np.ndarray, removed: np.ndarray) -> None:
+        """One update's posterior slow states ``x`` and what it took off their covariance."""
+        i = self.count % (self.window + 1)
+        self._x[i], self._removed[i] = x, removed
+        self.count += 1
+
+    def clear(self) -> None:
+        self.count = 0
+
+    def ratio(self) -> float:
+        """d^T V^+ d / rank(V) over the window (0 until ``min_updates`` updates are in)."""
+        k = min(self.count, self.window + 1)
+        if k - 1 < self.min_updates:
+            return 0.0
+        newest = (self.count - 1) % (self.window + 1)
+        oldest = (self.count - k) % (self.window + 1)
+        d = self.moved = self._x[newest] - self._x[oldest]
+        v = self._removed.sum(axis=0) if k == self.window + 1 else (
+            self._removed[np.arange(self.count - k, self.count) % (self.window + 1)].sum(axis=0))
+        v = v - self._removed[oldest]  # the oldest update's own step is not in d
+        w, u = np.linalg.eigh(0.5 * (v + v.T))
+        keep = w > 1e-6 * max(float(w[-1]), 0.0)
+        if not keep.any():
+            return 0.0
+        y = u[:, keep].T @ d
+        return float(np.sum(y * y / w[keep]) / keep.sum())

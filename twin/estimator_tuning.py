@@ -292,6 +292,21 @@ class EstimatorTuning:
     parameter_drift_sigmas: float = 3.0
     """Health is ``degraded`` while an estimated parameter lies this many prior stds from its
     nominal value: the model no longer describes the gearbox within its priors."""
+    slow_drift_ratio: float = 4.0
+    """Health reads ``recovering`` while the martingale test of the slow states
+    (``estimator_health.SlowStateDrift``) is above this ratio, and their covariance grows by
+    the ratio (``VirtualSensor._watch_drift``); 0: off. The start-up can leave a parameter far
+    off at a posterior sigma that lets it relax only slowly. Measured, 300 rpm, K_b x1.2,
+    uncalibrated: before, the centre distance was off by more than 2 sigma at health ``ok``
+    22 % of the time after 1 s (covered 78 %, RMS 0.128 um); with the test, never (97 %,
+    0.089 um), ``ok`` 57 % instead of 72 %. On plants equal to the model the ratio stays
+    below 1; 3500 rpm K_b x0.8 and x1.25 read ``recovering`` 1 s longer after the start-up
+    (where K_b still converged faster than its sigma allowed)."""
+    slow_drift_window_s: float = 1.0
+    """Data time the drift test looks back over (from the end of the start-up); at 0.5 s a
+    300 rpm K_b x1.2 drive read ``ok`` 2 sigma off 3 % of the time."""
+    slow_drift_min_s: float = 0.2
+    """Least data time in the test's window before it says anything."""
     max_rejections: int = 8
     recovery_inflation: float = 100.0
     """Factor on the covariance of the coordinates, the clearance and the parameters when
@@ -362,6 +377,7 @@ class EstimatorTuning:
         _check("presettle_s", self.presettle_s, 0.0, 100.0, lo_open=False)
         _check("restart_settle_s", self.restart_settle_s, 0.0, 100.0, lo_open=False)
         _check("startup_s", self.startup_s, 0.0, 100.0, lo_open=False)
+        _check("slow_drift_ratio", self.slow_drift_ratio, 0.0, 1e6, False, False)
         _check("noise_adapt_rate", self.noise_adapt_rate, 0.0, 1.0, False, False)
         _check("startup_noise_std_cap", self.startup_noise_std_cap, 1.0, 1e6, False, False)
         _check("process_speed_exponent", self.process_speed_exponent, 0.0, 4.0, False, False)
@@ -376,7 +392,8 @@ class EstimatorTuning:
                      "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
                      "residual_correlation_degraded",
                      "recovery_gate_factor",
-                     "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2"):
+                     "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2",
+                     "slow_drift_window_s", "slow_drift_min_s"):
             _check(name, getattr(self, name), 0.0)
 
     def coordinate_bound(self, factor: float = 1.0) -> np.ndarray:

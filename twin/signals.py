@@ -159,7 +159,8 @@ class Estimate:
     consistent), averaged over the last window; never NaN (0 before the first update)."""
     health: str
     """``ok``, ``degraded`` (innovations inconsistent, or the model's prediction unsettled or
-    lost), ``recovering`` (covariance re-inflated, or the filter still starting). In tooth
+    lost), ``recovering`` (covariance re-inflated, the filter still starting, or its
+    clearance and parameters moving further than their uncertainty allows). In tooth
     rattle, and while the evidence has read not ``ok`` for half of the last 0.5 s (a model
     that misses a force of the plant), the clearance published is its prior, 16.5 +- 21.7 um,
     and the centre distance's std includes a 120 um model error: no data bounds them."""
