@@ -12,7 +12,8 @@ Entity tree (``<source>`` is ``twin``, ``truth`` or ``estimate``)::
     /centers/{x_p,y_p,x_g,y_g}/{twin}           gear-centre displacements
     /sensors/accel/{a_xp,a_yp,a_xg,a_yg}        decimated to <= 2 kHz
     /drive/speed, /drive/torque/{input,load}
-    /filter/nis, /loop/{realtime_factor,lag_s,accepted,rejected}
+    /filter/{nis,accel_noise_std}, /loop/{realtime_factor,lag_s,accepted,rejected}
+    /filter/accel_offset{,_std}/{a_xp,a_yp,a_xg,a_yg}  the offsets the filter learns
     /spectrum/<name>                            bar charts over frequency (Hz)
     /gears/{pinion,gear,centers,names,line_of_action} the 2D view
 
@@ -84,6 +85,8 @@ FIELD_GROUPS: dict[str, str] = {
 DIRECT_PATHS: dict[str, str] = {
     "estimate/nis": "/filter/nis",
     "estimate/accel_noise_std_m_per_s2": "/filter/accel_noise_std",
+    **{f"estimate/accel_offset_{ch}{part}_m_per_s2": f"/filter/accel_offset{part}/{ch}"
+       for ch in sig.ACCEL_CHANNELS for part in ("", "_std")},
     "status/realtime_factor": "/loop/realtime_factor",
     "status/lag_s": "/loop/lag_s",
     "status/accepted": "/loop/accepted",

@@ -422,7 +422,8 @@ class VirtualSensor(FilterLifecycle):
             center_distance_model_std_m=(tu.held_center_distance_std_m if self._held
                                          else tu.center_distance_model_std_m),
             nis=self.monitor.mean(), health=self.health(evidence).value,
-            noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())))
+            noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())),
+            offsets=(self.offsets.mean, self.offsets.std) if tu.channel_offsets_free else None)
         self.settling.add(own[0], math.hypot(own[1], tu.clearance_model_std_m),
                           self._count * self.sample_period_s)
         return mean[:N_AUX]

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .layout import A_ALPHA, A_B, A_EPS, A_F, A_L, N_AUX
-from .signals import Estimate
+from .signals import ACCEL_CHANNELS, Estimate
 
 
 def weighted_moments(values: np.ndarray, wm: np.ndarray, wc: np.ndarray
@@ -34,10 +34,12 @@ def lognormal_moments(scale: float, mu: float, var: float, mu_min: float, mu_max
 def estimate_record(t_ns: int, mean: np.ndarray, std: np.ndarray,
                     parameters: dict[str, tuple[float, float]], *, clearance_model_std_m: float,
                     center_distance_model_std_m: float, nis: float, health: str,
-                    noise_std_m_per_s2: float) -> Estimate:
+                    noise_std_m_per_s2: float,
+                    offsets: tuple[np.ndarray, np.ndarray] | None = None) -> Estimate:
     """The ``Estimate`` of the model's outputs ``mean``/``std`` (``N_AUX`` columns, then the
     clearance); the twin's own model error is added in quadrature to the clearance's and
-    the centre distance's std."""
+    the centre distance's std. ``offsets``: each channel's offset and its std (None: not
+    estimated)."""
     n = N_AUX
     c_std = math.hypot(std[n], clearance_model_std_m)
     l_std = math.hypot(std[A_L], center_distance_model_std_m)
@@ -55,6 +57,10 @@ def estimate_record(t_ns: int, mean: np.ndarray, std: np.ndarray,
         hertz_constant_N_per_m1p5=kb[0], hertz_constant_std_N_per_m1p5=kb[1],
         support_stiffness_N_per_m=ks[0], support_stiffness_std_N_per_m=ks[1],
         accel_noise_std_m_per_s2=float(noise_std_m_per_s2),
+        **({} if offsets is None else {
+            f"accel_offset_{ch}{part}_m_per_s2": float(v[j])
+            for part, v in (("", offsets[0]), ("_std", offsets[1]))
+            for j, ch in enumerate(ACCEL_CHANNELS)}),
     )
 
 

@@ -174,6 +174,26 @@ class Estimate:
     """Its one-sigma uncertainty."""
     accel_noise_std_m_per_s2: float | None = None
     """The sensor noise std the filter estimates (rms over the channels)."""
+    accel_offset_a_xp_m_per_s2: float | None = None
+    """The constant offset the filter finds on channel ``a_xp`` (pinion x: a bias, or gravity on a
+    DC-coupled sensor), taken off before the model is compared with it."""
+    accel_offset_a_xp_std_m_per_s2: float | None = None
+    """Its one-sigma uncertainty (10 m/s^2, the prior, until the data bound it)."""
+    accel_offset_a_yp_m_per_s2: float | None = None
+    """The constant offset the filter finds on channel ``a_yp`` (pinion y: a bias, or gravity on a
+    DC-coupled sensor), taken off before the model is compared with it."""
+    accel_offset_a_yp_std_m_per_s2: float | None = None
+    """Its one-sigma uncertainty (10 m/s^2, the prior, until the data bound it)."""
+    accel_offset_a_xg_m_per_s2: float | None = None
+    """The constant offset the filter finds on channel ``a_xg`` (gear x: a bias, or gravity on a
+    DC-coupled sensor), taken off before the model is compared with it."""
+    accel_offset_a_xg_std_m_per_s2: float | None = None
+    """Its one-sigma uncertainty (10 m/s^2, the prior, until the data bound it)."""
+    accel_offset_a_yg_m_per_s2: float | None = None
+    """The constant offset the filter finds on channel ``a_yg`` (gear y: a bias, or gravity on a
+    DC-coupled sensor), taken off before the model is compared with it."""
+    accel_offset_a_yg_std_m_per_s2: float | None = None
+    """Its one-sigma uncertainty (10 m/s^2, the prior, until the data bound it)."""
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from twin.model import build_model
 from twin.params import song2025
 from twin.plant import Plant
 from twin.sensors import SensorModel
-from twin.signals import AccelBlock, TruthState
+from twin.signals import ACCEL_CHANNELS, AccelBlock, TruthState
 from twin.simulation import segment_table
 from twin.tracking import Tracker
 
@@ -678,6 +678,13 @@ def test_a_biased_sensor_reads_as_an_unbiased_one(model):
                        [x.bearing_clearance_m for x in c_ests if x.t_ns >= 0.6e9])
     assert np.abs(diff).max() < 0.1 * clean["c_std"]
     np.testing.assert_allclose(b_est.offsets.mean, bias, atol=0.01)  # learnt
+    last = b_est.last_estimate  # and published, with a std that says they are known
+    published = [getattr(last, f"accel_offset_{ch}_m_per_s2") for ch in ACCEL_CHANNELS]
+    stds = [getattr(last, f"accel_offset_{ch}_std_m_per_s2") for ch in ACCEL_CHANNELS]
+    np.testing.assert_allclose(published, bias, atol=0.01)
+    assert max(stds) < 0.01 and min(stds) > 0.0
+    first = b_ests[0]  # before the data bound them: the prior's 10 m/s^2
+    assert first.accel_offset_a_yp_std_m_per_s2 > 1.0
     blind = runs[(False, True)][0]
     assert blind["ok"] < 0.5 or blind["c_err"] > 1e-6
 
