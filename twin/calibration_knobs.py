@@ -143,10 +143,13 @@ def from_study(names: list[str]) -> list[str]:
     them in its error)."""
     return [STUDY_NAMES.get(n, n) for n in names if n != "clearance"]
 
-DEFAULT_FIT = ("bearing.hertz_constant", "driven_support.stiffness")
+DEFAULT_FIT = ("bearing.hertz_constant", "driven_support.stiffness", "sensor.bias")
 """Fitted when neither ``--fit`` nor an identifiability summary says otherwise: the two
 constants the paper leaves most uncertain (Table 2's K_b, an unstated driven support), which
-move the bearing's static deflection and the mesh-bearing modes."""
+move the bearing's static deflection and the mesh-bearing modes, and each channel's offset
+(every real accelerometer has one, and a DC-coupled one reads gravity; without it a
+commissioning drive with 0.5 m/s^2 on every channel failed its check; the offsets cost no
+model run)."""
 
 
 def resolve(names: list[str] | tuple[str, ...]) -> list[Knob]:

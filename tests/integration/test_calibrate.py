@@ -147,3 +147,31 @@ def test_bad_inputs_are_one_line_errors(drive, tmp_path, capsys):
                                    "--out", out])
     assert "accelerometer" in err
     assert not (tmp_path / "p.json").exists()
+
+
+def test_without_fit_the_offsets_are_fitted_too(tmp_path, capsys):
+    """A commissioning drive from accelerometers with offsets (0.5 m/s^2, gravity on a
+    DC-coupled one, 2 and 1), K_b x1.2: without ``--fit`` the default list (K_b, the driven
+    support, each channel's offset) finds the plant's K_b and every offset within a tenth of
+    the noise, and the fitted twin finds the known clearance. Fitted without the offsets
+    (``--fit bearing.hertz_constant driven_support.stiffness``), the same drive gave K_b
+    0.75 % off at a std of 0.1 %, and residuals of 0.6-9.8 m/s^2 per channel: the offsets,
+    read as misfit."""
+    bias = (0.5, -9.81, 2.0, 1.0)
+    drive = tmp_path / "biased.mcap"
+    assert main(["record", "--profile", "constant", "--speed-rpm", "3500", "--duration-s", "1.2",
+                 "--bearing-clearance-um", "10", "--seed", "11", "--accel-noise-rms", f"{NOISE}",
+                 "--accel-bias=" + ",".join(map(str, bias)),
+                 "--set", f"bearing.hertz_constant_N_per_m1p5={TRUE_KB!r}",
+                 "--out", str(drive), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["calibrate", str(drive), "--known-clearance-um", "10", "--out",
+                 str(tmp_path / "p.json"), "--no-figure", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    fitted = summary["fitted"]
+    assert set(fitted) == {"bearing.hertz_constant", "driven_support.stiffness",
+                           *(f"sensor.bias.{ch}" for ch in ("a_xp", "a_yp", "a_xg", "a_yg"))}
+    for ch, b in zip(("a_xp", "a_yp", "a_xg", "a_yg"), bias, strict=True):
+        assert abs(fitted[f"sensor.bias.{ch}"]["value"] - b) < 0.1 * NOISE, ch
+    assert abs(fitted["bearing.hertz_constant"]["value"] / TRUE_KB - 1.0) < 0.01
+    assert summary["check"]["passed"]
