@@ -62,7 +62,7 @@ CALIBRATION_FIT = (
     "gears.mesh_damping_ratio", "gears.ste_amplitude", "bearing.damping",
     "driven_support.damping", "gears.mass_eccentricity_pinion",
     "gears.mass_eccentricity_gear", "loads.gravity_direction", "gears.bore_radius",
-    "sensor.gain", "sensor.rotation", "sensor.delay")
+    "sensor.gain", "sensor.rotation", "sensor.delay", "sensor.bias")
 """What the bench asks ``twin calibrate`` to fit: every physical knob a case varies that the
 model can represent, plus the sensor map, so that a sensor fault does not bias the physics."""
 COMMISSIONING = dict(profile="constant", speed_rpm=3500.0, duration_s=2.0, clearance_um=10.0,
