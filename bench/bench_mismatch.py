@@ -25,6 +25,8 @@ plant's sensor model flags on ``twin record``; without them they are listed as p
     python bench/bench_mismatch.py --quick --jobs 2
     python bench/bench_mismatch.py --jobs 2 --json bench_mismatch.json
     python bench/bench_mismatch.py --jobs 2 --uncalibrated-only   # no twin calibrate
+    python bench/bench_mismatch.py --jobs 2 --markdown docs/bench_mismatch.md \
+        --figure docs/bench_mismatch.png   # the table and a figure, as in docs/
 """
 
 from __future__ import annotations
@@ -376,6 +378,10 @@ def main(argv: list[str] | None = None) -> int:
                          "of 4234 s for all cases, 2 jobs)")
     ap.add_argument("--json", default="bench_mismatch.json", metavar="FILE",
                     help="results file (default bench_mismatch.json)")
+    ap.add_argument("--markdown", metavar="FILE.md",
+                    help="also write the table as Markdown (bench/mismatch_report.py)")
+    ap.add_argument("--figure", metavar="FILE.png",
+                    help="also plot coverage, honesty and centre distance RMS per case")
     args = ap.parse_args(argv)
     from yardstick import yardstick_line, yardstick_s
 
@@ -406,6 +412,13 @@ def main(argv: list[str] | None = None) -> int:
           f"{yardstick_line(y1)} (before: {y0 * 1e3:.1f} ms)")
     _write(args.json, [y0, y1], args.fit, todo, ordered)
     print(f"wrote {args.json}")
+    if args.markdown or args.figure:
+        import mismatch_report
+
+        argv_report = [args.json] + (["--markdown", args.markdown] if args.markdown else [])
+        if mismatch_report.main(argv_report + (["--figure", args.figure] if args.figure
+                                               else [])) == 0:
+            print("wrote " + " and ".join(f for f in (args.markdown, args.figure) if f))
     return 0
 
 

@@ -23,7 +23,9 @@ Derived virtual sensors (``twin.estimator_outputs``): the unscented transform of
 outputs through the posterior. Safety (``twin.estimator_safety``, ``estimator_health``):
 unusable samples are skipped per sample and channel; an update whose NIS ratio exceeds a gate
 is undone; a windowed NIS ratio monitors consistency; repeated rejections or a windowed ratio
-far off re-inflate the covariance (``recovering``); recoveries back to back restart the
+far off re-inflate the covariance (``recovering``), and so, for the clearance and the
+parameters, does a mean that moves further than their covariance allows (a martingale test,
+``estimator_health.SlowStateDrift``); recoveries back to back restart the
 filter from its prior (``restart_after_recoveries``); after a hole in the data it resumes with
 what it knew of the bearing (``twin.estimator_lifecycle``).
 """
