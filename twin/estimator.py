@@ -23,8 +23,8 @@ Derived virtual sensors (``twin.estimator_outputs``): the unscented transform of
 outputs through the posterior. Safety (``twin.estimator_safety``, ``estimator_health``):
 unusable samples are skipped per sample and channel; an update whose NIS ratio exceeds a gate
 is undone; a windowed NIS ratio monitors consistency; repeated rejections or a windowed ratio
-far off re-inflate the covariance (``recovering``), and so, for the clearance and the
-parameters, does a mean that moves further than their covariance allows (a martingale test,
+far off re-inflate the covariance (``recovering``); a clearance or parameter mean that moves
+further than its covariance allows reads ``recovering`` too (a martingale test,
 ``estimator_health.SlowStateDrift``); recoveries back to back restart the
 filter from its prior (``restart_after_recoveries``); after a hole in the data it resumes with
 what it knew of the bearing (``twin.estimator_lifecycle``).
@@ -375,7 +375,7 @@ class VirtualSensor(FilterLifecycle):
         also its slow states' drift test)."""
         tu = self.tuning
         if (self._recovering_left > 0 or self.settling.active or self._starting
-                or (drift and (self._drift_left > 0 or self._drifting))):
+                or (drift and self._drifting)):
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded

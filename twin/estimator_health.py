@@ -143,8 +143,6 @@ class FilterCounters:
     """Predictions whose points' spread was bounded (``VirtualSensor._contract``)."""
     reference_skips: int = 0
     """Predictions without the reference's correction (its shift out of bounds)."""
-    drift_inflations: int = 0
-    """Re-inflations of the slow states' covariance by their drift test (``SlowStateDrift``)."""
     fine_step_cycles: int = 0
     """Predictions on the halved sigma-point step (``twin.step_control``)."""
     wide_point_cycles: int = 0

@@ -26,7 +26,7 @@ from .estimator_health import (
     SlowStateDrift,
 )
 from .estimator_offsets import ChannelOffsets
-from .estimator_safety import carried_over, reinflated, with_variances
+from .estimator_safety import carried_over, reinflated
 from .layout import SEG_TIN0, SEG_TL0
 from .model import N_STATE
 from .parallel_kernels import propagate_points
@@ -74,7 +74,7 @@ class FilterLifecycle:
         cycle_s = tu.update_every_samples * self.sample_period_s
         self.drift = SlowStateDrift(round(tu.slow_drift_window_s / cycle_s),
                                     round(tu.slow_drift_min_s / cycle_s), self.dim_x - I_THETA)
-        self._drift_left, self._drifting = 0, False
+        self._drifting = False
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
@@ -127,15 +127,14 @@ class FilterLifecycle:
         self.counters.restarts += 1
 
     def _watch_drift(self) -> None:
-        """After an update, the slow states' martingale test (``SlowStateDrift``). While it
-        reads a drift, health reads ``recovering``; at most once per ``slow_drift_min_s``,
-        their variances grow by its ratio, each capped at the larger of its prior and its
-        value, correlations kept. The window is kept through a re-inflation (which moves no
-        mean, so the test stays valid across it): cleared after one, a test on 0.2 s of data
-        let 1 % of a 300 rpm K_b x1.2 drive read ``ok`` 2 sigma off. Not while starting,
-        recovering or in rattle, where the covariance changes by other means than updates."""
+        """After an update, the slow states' martingale test (``SlowStateDrift``); health
+        reads ``recovering`` while it reads a drift. A diagnostic only: the estimate is the
+        filter's as before. Growing the slow states' variances by the ratio on a drift (once
+        per 0.2 s) converged faster at 300 rpm with K_b x1.2, but the inflated variance the
+        next updates took off then let the test pass a drift that went on: with K_b x1.25 it
+        read ``ok`` 2 sigma off 28 % of the time. Not while starting, recovering or in
+        rattle, where the covariance changes by other means than the updates."""
         tu, ukf = self.tuning, self.ukf
-        self._drift_left = max(self._drift_left - 1, 0)
         if tu.slow_drift_ratio <= 0.0:
             return
         if self._starting or self._recovering_left or self._rattle_left:
@@ -144,14 +143,7 @@ class FilterLifecycle:
             return
         i = slice(I_THETA, None)
         self.drift.add(ukf.x[i], ukf.P_prior[i, i] - ukf.P[i, i])
-        ratio = self.drift.ratio()
-        self._drifting = ratio > tu.slow_drift_ratio
-        if self._drifting and self._drift_left == 0:
-            var = np.diag(ukf.P).copy()
-            var[i] = np.minimum(var[i] * ratio, np.maximum(self.prior_std()[i] ** 2, var[i]))
-            ukf.P = with_variances(ukf.P, var)
-            self._drift_left = self.drift.min_updates
-            self.counters.drift_inflations += 1
+        self._drifting = self.drift.ratio() > tu.slow_drift_ratio
 
     def _advance_alone(self, x: np.ndarray, segs: np.ndarray) -> None:
         """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at the

@@ -294,17 +294,16 @@ class EstimatorTuning:
     nominal value: the model no longer describes the gearbox within its priors."""
     slow_drift_ratio: float = 4.0
     """Health reads ``recovering`` while the martingale test of the slow states
-    (``estimator_health.SlowStateDrift``) is above this ratio, and their covariance grows by
-    the ratio (``VirtualSensor._watch_drift``); 0: off. The start-up can leave a parameter far
-    off at a posterior sigma that lets it relax only slowly. Measured, 300 rpm, K_b x1.2,
-    uncalibrated: before, the centre distance was off by more than 2 sigma at health ``ok``
-    22 % of the time after 1 s (covered 78 %, RMS 0.128 um); with the test, never (97 %,
-    0.089 um), ``ok`` 57 % instead of 72 %. On plants equal to the model the ratio stays
-    below 1; 3500 rpm K_b x0.8 and x1.25 read ``recovering`` 1 s longer after the start-up
-    (where K_b still converged faster than its sigma allowed)."""
+    (``estimator_health.SlowStateDrift``) is above this ratio; 0: off. The start-up can leave
+    a parameter far off at a posterior sigma that lets it relax only slowly. Measured,
+    uncalibrated, 300 rpm: K_b x1.2 (x1.25) put the centre distance more than 2 sigma off at
+    health ``ok`` 22 % (28 %) of the time after 1 s; with the test, never, ``ok`` 10 % (17 %)
+    instead of 72 % (53 %) while it converges. On plants equal to the model the ratio stays
+    below 1; where K_b converges after the start-up (x0.8-1.25 at 300-3500 rpm) health reads
+    ``recovering`` up to 1 s longer."""
     slow_drift_window_s: float = 1.0
-    """Data time the drift test looks back over (from the end of the start-up); at 0.5 s a
-    300 rpm K_b x1.2 drive read ``ok`` 2 sigma off 3 % of the time."""
+    """Data time the drift test looks back over (from the end of the start-up): a steady
+    drift's ratio grows with the window, a consistent filter's does not."""
     slow_drift_min_s: float = 0.2
     """Least data time in the test's window before it says anything."""
     max_rejections: int = 8

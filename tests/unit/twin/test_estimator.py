@@ -716,26 +716,30 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
     posterior sigmas that let them relax over seconds, and the centre distance stays more
     than 2 sigma off while every innovation test reads ``ok`` (52 % of the time after 1 s
     with the drift test off). The slow states' martingale test sees the means move further
-    than their covariance allows: ``recovering`` and a re-inflation, never ``ok`` off."""
+    than their covariance allows: ``recovering``, never ``ok`` off. It only reads: the
+    estimates are the same with it off. On the plant equal to the model it stays quiet."""
     kb = 1.2 * song2025().bearing.hertz_constant_N_per_m1p5
-    segs, t_ns, acc, truth, torques = plant_stream(17e-6, 300.0, 2.5, seed=1,
-                                                   bearing__hertz_constant_N_per_m1p5=kb)
-    dishonest = {}
-    for ratio in (0.0, EstimatorTuning().slow_drift_ratio):
-        tu = dataclasses.replace(EstimatorTuning(), slow_drift_ratio=ratio)
-        est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
-        late = [x for _, es in feed(est, segs, t_ns, acc) for x in es
-                if x.t_ns >= 1e9 and x.t_ns in truth]
-        off = np.array([abs(x.center_distance_m - truth[x.t_ns].center_distance_m)
-                        > 2 * x.center_distance_std_m
-                        or abs(x.bearing_clearance_m - 17e-6) > 2 * x.bearing_clearance_std_m
-                        for x in late])
-        ok = np.array([x.health == "ok" for x in late])
-        dishonest[ratio] = float(np.mean(off & ok))
-        print("drift ratio", ratio, "dishonest", dishonest[ratio], "ok", ok.mean(),
-              "inflations", est.counters.drift_inflations)
-        if ratio > 0.0:
-            assert est.counters.drift_inflations > 0
-            assert ok.mean() > 0.3  # it does settle: not a twin that never says ok
-    assert dishonest[0.0] > 0.2  # the failure this guards against is there
-    assert dishonest[EstimatorTuning().slow_drift_ratio] == 0.0
+    runs = {}
+    for plant_kb in (kb, None):
+        changes = {} if plant_kb is None else {"bearing__hertz_constant_N_per_m1p5": plant_kb}
+        segs, t_ns, acc, truth, torques = plant_stream(17e-6, 300.0, 2.5, seed=1, **changes)
+        for ratio in (0.0, EstimatorTuning().slow_drift_ratio):
+            tu = dataclasses.replace(EstimatorTuning(), slow_drift_ratio=ratio)
+            est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
+            late = [x for _, es in feed(est, segs, t_ns, acc) for x in es
+                    if x.t_ns >= 1e9 and x.t_ns in truth]
+            off = np.array([abs(x.center_distance_m - truth[x.t_ns].center_distance_m)
+                            > 2 * x.center_distance_std_m
+                            or abs(x.bearing_clearance_m - 17e-6) > 2 * x.bearing_clearance_std_m
+                            for x in late])
+            ok = np.array([x.health == "ok" for x in late])
+            runs[(plant_kb is not None, ratio > 0.0)] = (float(np.mean(off & ok)), ok.mean(),
+                                                         late)
+            print("K_b x1.2" if plant_kb else "nominal", "drift ratio", ratio,
+                  "ok while off", np.mean(off & ok), "ok", ok.mean())
+    assert runs[(True, False)][0] > 0.2  # the failure this guards against is there
+    assert runs[(True, True)][0] == 0.0
+    np.testing.assert_array_equal(  # a diagnostic: the estimates are the filter's
+        [x.bearing_clearance_m for x in runs[(True, True)][2]],
+        [x.bearing_clearance_m for x in runs[(True, False)][2]])
+    assert runs[(False, True)][1] >= 0.95 and runs[(False, True)][0] == 0.0
