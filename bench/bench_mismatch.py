@@ -415,10 +415,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.markdown or args.figure:
         import mismatch_report
 
-        argv_report = [args.json] + (["--markdown", args.markdown] if args.markdown else [])
-        if mismatch_report.main(argv_report + (["--figure", args.figure] if args.figure
-                                               else [])) == 0:
-            print("wrote " + " and ".join(f for f in (args.markdown, args.figure) if f))
+        with open(args.json, encoding="utf-8") as fh:
+            report = json.load(fh)
+        if args.markdown:
+            with open(args.markdown, "w", encoding="utf-8") as fh:
+                fh.write(mismatch_report.markdown(report, mismatch_report.TITLE))
+        if args.figure:
+            mismatch_report.figure(report, args.figure, mismatch_report.TITLE)
+        print("wrote " + " and ".join(f for f in (args.markdown, args.figure) if f))
     return 0
 
 

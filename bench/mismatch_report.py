@@ -18,6 +18,7 @@ import json
 import sys
 
 HALVES = ("uncalibrated", "calibrated")
+TITLE = "bench_mismatch: the virtual sensor on plants that are not its model"
 
 MD_HEADER = ("| plant differs by (truth 17 µm unless named) | twin | clearance µm (truth) "
              "| t < 1 µm s | 2σ coverage clearance / centre distance | centre distance RMS µm "
@@ -135,8 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("results", help="the JSON file of bench_mismatch.py --json")
     ap.add_argument("--markdown", metavar="FILE.md", help="write the table here")
     ap.add_argument("--figure", metavar="FILE.png", help="write the figure here")
-    ap.add_argument("--title", default="bench_mismatch: the virtual sensor on plants that "
-                                        "are not its model")
+    ap.add_argument("--title", default=TITLE)
     args = ap.parse_args(argv)
     try:
         with open(args.results, encoding="utf-8") as fh:

@@ -370,12 +370,15 @@ class VirtualSensor(FilterLifecycle):
         ``estimator_health.MISMATCH_WINDOW_S``)."""
         return bool(self._rattle_left) or self.mismatch.lost
 
-    def _evidence(self, drift: bool = True) -> Health:
-        """What the filter's innovations, steps and parameters say of it now (``drift``:
-        also its slow states' drift test)."""
+    def _evidence(self) -> Health:
+        """What the filter's innovations, steps, parameters and slow states' drift say of it
+        now."""
+        return Health.RECOVERING if self._drifting else self._evidence_of_updates()
+
+    def _evidence_of_updates(self) -> Health:
+        """``_evidence`` but for the drift test."""
         tu = self.tuning
-        if (self._recovering_left > 0 or self.settling.active or self._starting
-                or (drift and self._drifting)):
+        if self._recovering_left > 0 or self.settling.active or self._starting:
             return Health.RECOVERING
         if (self._rejected_in_a_row > 0 or self.monitor.mean() > tu.nis_degraded_ratio
                 or self.whiteness.worst() > tu.residual_correlation_degraded
@@ -406,10 +409,11 @@ class VirtualSensor(FilterLifecycle):
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         _, aux = self._outputs(pts, seg)
         mean, std = weighted_moments(aux, ukf.Wm, ukf.Wc)
-        evidence = self._evidence()
+        of_updates = self._evidence_of_updates()
+        evidence = Health.RECOVERING if self._drifting else of_updates
         if not self._starting or self.settling.active:  # a restart's start counts
             # a drift alone is a filter still converging on the plant, not missing it
-            self.mismatch.add(self._evidence(drift=False) is not Health.OK)
+            self.mismatch.add(of_updates is not Health.OK)
         # the lognormal's own moments, not the points': with ln c as wide as its prior (no
         # data can bound it in rattle) a few points' e^theta swung 12 +- 5 to 35 +- 107 um
         # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)

@@ -246,8 +246,6 @@ class SlowStateDrift:
         self._x = np.zeros((self.window + 1, n))
         self._removed = np.zeros((self.window + 1, n, n))
         self.count = 0
-        self.moved = np.zeros(n)
-        """How far each state moved over the window, as of the last ``ratio``."""
 
     def add(self, x: np.ndarray, removed: np.ndarray) -> None:
         """One update's posterior slow states ``x`` and what it took off their covariance."""
@@ -265,10 +263,9 @@ class SlowStateDrift:
             return 0.0
         newest = (self.count - 1) % (self.window + 1)
         oldest = (self.count - k) % (self.window + 1)
-        d = self.moved = self._x[newest] - self._x[oldest]
-        v = self._removed.sum(axis=0) if k == self.window + 1 else (
-            self._removed[np.arange(self.count - k, self.count) % (self.window + 1)].sum(axis=0))
-        v = v - self._removed[oldest]  # the oldest update's own step is not in d
+        d = self._x[newest] - self._x[oldest]
+        # the ring fills from row 0, so its first k rows are the window's
+        v = self._removed[:k].sum(axis=0) - self._removed[oldest]  # the oldest's step: not in d
         w, u = np.linalg.eigh(0.5 * (v + v.T))
         keep = w > 1e-6 * max(float(w[-1]), 0.0)
         if not keep.any():
