@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .integrate import advance_segment, advance_segment_from, inputs_join
+from .integrate import WORK_ROWS, advance_segment_in, inputs_join
 from .model import AUTO_FLANK, CM, CXG, CXP, CYG, CYP, EA, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, rhs
 
 PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
@@ -42,11 +42,11 @@ def across_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.n
     evaluation of five per sample saved, with the same numbers up to rounding."""
     dy = np.empty(N_STATE)
     aux = np.empty(N_AUX)
+    work = np.empty((WORK_ROWS, N_STATE))
     for i in range(segs.shape[0]):
-        if i > 0 and inputs_join(segs[i - 1], segs[i]):
-            advance_segment_from(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux)
-        else:
-            advance_segment(y, segs[i], P, comp_p, comp_g, clearance, max_step)
+        joined = i > 0 and inputs_join(segs[i - 1], segs[i])
+        advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux,
+                           joined, work)
         _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
         for c in range(4):
             if mode == 0:

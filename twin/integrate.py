@@ -61,6 +61,9 @@ MAX_CUTS_PER_STEP = 16
 and a separation per step need 3; physical states stay far below this)."""
 
 
+WORK_ROWS = 4
+"""Rows of an RK4 step's work space: the stages k2, k3, k4 and the stage state."""
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _time_to_crossing(v: float, rate: float, pitch: float, min_dt: float) -> float:
     """Time until v crosses the next multiple of ``pitch`` in the direction of ``rate``."""
@@ -119,7 +122,7 @@ def advance_segment(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
                     comp_g: np.ndarray, clearance: float, max_step: float) -> int:
     """Advance ``y`` in place across one input segment; returns the number of RK4 steps."""
     return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, np.empty(N_STATE),
-                    np.empty(N_AUX), False)
+                    np.empty(N_AUX), False, np.empty((WORK_ROWS, N_STATE)))
 
 
 @njit(cache=True, error_model="numpy")
@@ -131,7 +134,21 @@ def advance_segment_from(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: 
     ``AUTO_FLANK`` and aux), e.g. those a caller has just computed at the end of the
     previous segment when the inputs join continuously (:func:`inputs_join`). Both arrays
     are used as work space and overwritten."""
-    return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, dy0, aux0, True)
+    return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, dy0, aux0, True,
+                    np.empty((WORK_ROWS, N_STATE)))
+
+
+@njit(cache=True, error_model="numpy")
+def advance_segment_in(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
+                       comp_g: np.ndarray, clearance: float, max_step: float,
+                       dy0: np.ndarray, aux0: np.ndarray, first_given: bool,
+                       work: np.ndarray) -> int:
+    """:func:`advance_segment` (``first_given`` False) or :func:`advance_segment_from`
+    (True) in the caller's work space ``work`` (``WORK_ROWS``, N_STATE): a caller that
+    advances many segments allocates the stages once instead of once per segment, and
+    ``dy0``, ``aux0`` are always work space."""
+    return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, dy0, aux0, first_given,
+                    work)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -157,13 +174,10 @@ def inputs_join(prev: np.ndarray, nxt: np.ndarray) -> bool:
 @njit(cache=True, inline="always", error_model="numpy")
 def _advance(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
              comp_g: np.ndarray, clearance: float, max_step: float, k1: np.ndarray,
-             aux: np.ndarray, first_given: bool) -> int:
+             aux: np.ndarray, first_given: bool, work: np.ndarray) -> int:
     h_total = seg[SEG_H]
     pitch = 2.0 * math.pi / P[ZP]
-    k2 = np.empty(N_STATE)
-    k3 = np.empty(N_STATE)
-    k4 = np.empty(N_STATE)
-    tmp = np.empty(N_STATE)
+    k2, k3, k4, tmp = work[0], work[1], work[2], work[3]
     tau = 0.0
     n_steps = 0
     min_dt = 1e-3 * max_step
@@ -171,7 +185,7 @@ def _advance(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
     # rattle chattering at contact) can ask for ever shorter cuts; past this many steps the
     # segment is finished with plain steps, so that one call can never hang the loop.
     max_cut_steps = MAX_CUTS_PER_STEP * (int(h_total / max_step) + 1) + 64
-    no_aux = np.empty(0)
+    no_aux = work[0, :0]  # no derived outputs wanted
     while tau < h_total:
         h = min(max_step, h_total - tau)
         if h_total - tau - h < min_dt:
