@@ -409,6 +409,7 @@ class VirtualSensor(FilterLifecycle):
         pts = ukf.points_fn.base.sigma_points(ukf.x, ukf.P)
         _, aux = self._outputs(pts, seg)
         mean, std = weighted_moments(aux, ukf.Wm, ukf.Wc)
+        f = self.band_factor
         of_updates = self._evidence_of_updates()
         evidence = Health.RECOVERING if self._drifting else of_updates
         if not self._starting or self.settling.active:  # a restart's start counts
@@ -419,11 +420,12 @@ class VirtualSensor(FilterLifecycle):
         # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)
         own = lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
                                 LN_MIN, PUBLISHED_LN_MAX)
-        c = self._prior_clearance if self._held else own
-        mean, std = np.append(mean, c[0]), np.append(std, c[1])
+        c = self._prior_clearance if self._held else (own[0], own[1] * f)
+        mean, std = np.append(mean, c[0]), np.append(std * f, c[1])
         self.last_estimate = estimate_record(
             t_ns, mean, std,
-            self._prior_parameters if self._held else self.parameter_estimates(pts),
+            self._prior_parameters if self._held else {
+                k: (v, sd * f) for k, (v, sd) in self.parameter_estimates(pts).items()},
             clearance_model_std_m=tu.clearance_model_std_m,
             center_distance_model_std_m=(tu.held_center_distance_std_m if self._held
                                          else tu.center_distance_model_std_m),

@@ -75,6 +75,7 @@ class FilterLifecycle:
         self.drift = SlowStateDrift(round(tu.slow_drift_window_s / cycle_s),
                                     round(tu.slow_drift_min_s / cycle_s), self.dim_x - I_THETA)
         self._drifting = False
+        self._drift_ratio = 0.0
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
@@ -139,11 +140,22 @@ class FilterLifecycle:
             return
         if self._starting or self._recovering_left or self._rattle_left:
             self.drift.clear()
-            self._drifting = False
+            self._drifting, self._drift_ratio = False, 0.0
             return
         i = slice(I_THETA, None)
         self.drift.add(ukf.x[i], ukf.P_prior[i, i] - ukf.P[i, i])
-        self._drifting = self.drift.ratio() > tu.slow_drift_ratio
+        self._drift_ratio = self.drift.ratio()
+        self._drifting = self._drift_ratio > tu.slow_drift_ratio
+
+    @property
+    def band_factor(self) -> float:
+        """Factor on the published sigmas: sqrt of the slow states' drift ratio where it
+        exceeds 1 (``SlowStateDrift``), else 1. A ratio r says the slow states moved r
+        times further than their covariance allowed: the filter is overconfident, and not
+        only in them, since the fast states carry what the slow ones got wrong (at 300 rpm
+        with K_b x1.2 the centre distance's sigma has no part from the slow states at all,
+        yet it was 2 sigma off 22 % of the time). The estimates themselves are unchanged."""
+        return math.sqrt(self._drift_ratio) if self._drift_ratio > 1.0 else 1.0
 
     def _advance_alone(self, x: np.ndarray, segs: np.ndarray) -> None:
         """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at the

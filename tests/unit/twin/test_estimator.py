@@ -716,8 +716,10 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
     posterior sigmas that let them relax over seconds, and the centre distance stays more
     than 2 sigma off while every innovation test reads ``ok`` (52 % of the time after 1 s
     with the drift test off). The slow states' martingale test sees the means move further
-    than their covariance allows: ``recovering``, never ``ok`` off. It only reads: the
-    estimates are the same with it off. On the plant equal to the model it stays quiet."""
+    than their covariance allows: ``recovering``, never ``ok`` off, and the published sigmas
+    widened by the root of its ratio, so that the band covers the truth again. The
+    estimates themselves are the same with it off. On the plant equal to the model it stays
+    quiet."""
     kb = 1.2 * song2025().bearing.hertz_constant_N_per_m1p5
     runs = {}
     for plant_kb in (kb, None):
@@ -734,12 +736,19 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
                             for x in late])
             ok = np.array([x.health == "ok" for x in late])
             runs[(plant_kb is not None, ratio > 0.0)] = (float(np.mean(off & ok)), ok.mean(),
-                                                         late)
+                                                         late, 1.0 - off.mean())
             print("K_b x1.2" if plant_kb else "nominal", "drift ratio", ratio,
-                  "ok while off", np.mean(off & ok), "ok", ok.mean())
+                  "ok while off", np.mean(off & ok), "ok", ok.mean(), "covered", 1 - off.mean())
     assert runs[(True, False)][0] > 0.2  # the failure this guards against is there
+    assert runs[(True, False)][3] < 0.8
     assert runs[(True, True)][0] == 0.0
-    np.testing.assert_array_equal(  # a diagnostic: the estimates are the filter's
-        [x.bearing_clearance_m for x in runs[(True, True)][2]],
-        [x.bearing_clearance_m for x in runs[(True, False)][2]])
+    # both estimates inside their widened 2 sigma: 0.89 here (0.48 with the drift test off),
+    # 0.98 over bench_mismatch's 4 s
+    assert runs[(True, True)][3] >= 0.85
+    for field in ("bearing_clearance_m", "center_distance_m"):  # the estimates: the filter's
+        np.testing.assert_array_equal([getattr(x, field) for x in runs[(True, True)][2]],
+                                      [getattr(x, field) for x in runs[(True, False)][2]])
     assert runs[(False, True)][1] >= 0.95 and runs[(False, True)][0] == 0.0
+    np.testing.assert_array_equal(  # quiet: not one sigma widened on the nominal plant
+        [x.center_distance_std_m for x in runs[(False, True)][2]],
+        [x.center_distance_std_m for x in runs[(False, False)][2]])
