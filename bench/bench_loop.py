@@ -170,7 +170,7 @@ def latencies_s(arrivals: dict[int, float], handed: list[tuple[int, float]],
 
 def run_once(kind: str, msgs: list, out_dir: str, tag: str, sinks_on: bool, *,
              paced: bool = False):
-    """One run; returns (summary, wall s, latencies s)."""
+    """One run; returns (summary, wall s, latencies s, settled real-time factor)."""
     tracker = make_tracker(kind)
     clock = OutputClock()
     sinks = [clock] + make_sinks(out_dir, tag, sinks_on)
@@ -184,7 +184,21 @@ def run_once(kind: str, msgs: list, out_dir: str, tag: str, sinks_on: bool, *,
         s.close()
     wall = time.perf_counter() - t0
     return summary, wall, [latencies_s(source.arrivals, clock.handed, after)
-                           for after in (0.0, STARTUP_S)]
+                           for after in (0.0, STARTUP_S)], settled_factor(clock.handed)
+
+
+def settled_factor(handed: list[tuple[int, float]], after_s: float = STARTUP_S) -> float:
+    """Data time over wall time between the outputs ``after_s`` of data into the run and the
+    last (NaN on a shorter run): the pace of a twin past its start-up (the reset's
+    start-up and the first cycles cost several settled ones, and a live twin runs for
+    weeks), without the sinks' close."""
+    if not handed:
+        return float("nan")
+    t_first = handed[0][0]
+    late = [(t, w) for t, w in handed if t >= t_first + after_s * 1e9]
+    if len(late) < 2 or late[-1][1] <= late[0][1]:
+        return float("nan")
+    return (late[-1][0] - late[0][0]) * 1e-9 / (late[-1][1] - late[0][1])
 
 
 def warm_messages(msgs: list) -> list:
@@ -258,13 +272,13 @@ def bench_config(rpm, kind, sinks_on, msgs, args) -> str:
         logging.disable(logging.WARNING)  # the warm-up's cut drive holds its last block
         run_once(kind, warm_messages(msgs), d, "warm", sinks_on)
         logging.disable(logging.NOTSET)
-        s, wall, _ = run_once(kind, msgs, d, kind, sinks_on)
+        s, wall, _, settled = run_once(kind, msgs, d, kind, sinks_on)
         size = sum(os.path.getsize(os.path.join(d, f)) for f in os.listdir(d)
                    if f.startswith(kind))
         lat = ""
         if args.latency_seconds > 0:
             lat_msgs = drive_cut(msgs, args.latency_seconds)
-            _, _, (ls, steady) = run_once(kind, lat_msgs, d, kind + "_paced", sinks_on,
+            _, _, (ls, steady), _ = run_once(kind, lat_msgs, d, kind + "_paced", sinks_on,
                                           paced=True)
             if ls.size:
                 lat = (f"; latency p50 {np.percentile(ls, 50) * 1e3:.1f} ms p99 "
@@ -275,7 +289,8 @@ def bench_config(rpm, kind, sinks_on, msgs, args) -> str:
                         f"{np.percentile(steady, 99) * 1e3:.1f} ms")
     th = f"kernel threads {parallel_kernels.threads()}" if kind == "ukf" else "-" * 16
     return (f"{rpm:>5g} rpm {kind:>9} sinks {'on ' if sinks_on else 'off'} {th}: "
-            f"end-to-end x{s.duration_s / wall:.2f}, tracker "
+            f"end-to-end x{s.duration_s / wall:.2f} (after the first {STARTUP_S:g} s "
+            f"x{settled:.2f}), tracker "
             f"x{s.realtime_factor:.2f} ({s.duration_s:.2f} s data, {wall:.2f} s wall, "
             f"{s.blocks} blocks, {s.rejected} rejected, {s.held_blocks} held, "
             f"logs {size / 1e6:.1f} MB){lat}")
@@ -296,7 +311,7 @@ def drive_cut(msgs: list, seconds: float) -> list:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seconds", type=float, default=2.0, help="data seconds (default 2)")
+    ap.add_argument("--seconds", type=float, default=4.0, help="data seconds (default 4)")
     ap.add_argument("--rpms", default="1000,3500,6000")
     ap.add_argument("--trackers", default="open_loop,ukf")
     ap.add_argument("--sinks", default="off,on", help="off, on or both (default off,on)")

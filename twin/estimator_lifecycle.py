@@ -123,6 +123,12 @@ class FilterLifecycle:
         (self.last_estimate, self.log_likelihood, self.noise_var, self.mismatch,
          self.offsets) = keep
         self._cap_noise = False
+        starts = self.tuning.restart_starts
+        if starts:
+            name, sigmas = starts[self.counters.restarts % len(starts)]
+            if name in self.parameter_index:
+                i = self.parameter_index[name]
+                self.ukf.x[i] = sigmas * self.prior_std()[i]
         self._presettle(seg)
         self.settling.start()
         self.counters.restarts += 1

@@ -323,6 +323,15 @@ class EstimatorTuning:
     the clearance 10 um off) recovered around wrong means for 3.6 s and never came back; a
     restart at 1.6 s found 17.1 +/- 0.17 um. Recoveries spaced further apart (a filter near
     the plant but not consistent with it) keep the estimate."""
+    restart_starts: tuple[tuple[str, float], ...] = (
+        ("support_stiffness", -0.5), ("support_stiffness", 0.5), ("hertz_constant", -0.5),
+        ("hertz_constant", 0.5), ("", 0.0))
+    """Where the n-th restart starts the identifiable stiffnesses, in turn: (parameter, its
+    prior mean plus this many prior sigmas; "": the prior mean). The likelihood need not have
+    one maximum: at 800 rpm with the driven support 20 % softer than the twin's, the filter
+    from the prior mean went stiffer (+0.6 sigma) with the support damping 10 sigma off and
+    restarted three times the same way (4 s `recovering`); from 10 % softer it locks in
+    0.17 s. A start no better than the last is the same failure again."""
     restart_settle_s: float = 1.0
     """Least data time after a restart during which health reads ``recovering``, and longer
     while the clearance still moves by more than 2 sigma over ``nis_window_updates``
@@ -394,6 +403,12 @@ class EstimatorTuning:
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2",
                      "slow_drift_window_s", "slow_drift_min_s"):
             _check(name, getattr(self, name), 0.0)
+        for start in self.restart_starts:
+            if (not isinstance(start, tuple) or len(start) != 2
+                    or start[0] not in ("", *UNCERTAIN_PARAMETERS)
+                    or not -3.0 <= float(start[1]) <= 3.0):
+                raise ParameterError(f"restart_starts entry {start!r} is out of range: "
+                                     "(an uncertain parameter or '', sigmas within +/-3)")
 
     def coordinate_bound(self, factor: float = 1.0) -> np.ndarray:
         """``factor`` times ``max_position_std_m`` for the five positions and

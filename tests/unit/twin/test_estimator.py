@@ -752,3 +752,34 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
     np.testing.assert_array_equal(  # quiet: not one sigma widened on the nominal plant
         [x.center_distance_std_m for x in runs[(False, True)][2]],
         [x.center_distance_std_m for x in runs[(False, False)][2]])
+
+
+def test_a_restart_starts_where_the_last_start_did_not_lead(model):
+    """800 rpm, the plant's driven support 20 % softer than the twin's, uncalibrated: from
+    the prior mean the filter goes stiffer with the support damping sigmas off, recovers
+    and restarts; restarting from the same start failed the same way for all of 4 s. The
+    restarts start the identifiable stiffnesses elsewhere in their prior
+    (``restart_starts``): the first, 0.5 sigma softer, locks on, and after the mismatch
+    hold the twin publishes the clearance within 0.35 um, ``ok``."""
+    f = 0.8
+    sup = song2025().driven_support
+    segs, t_ns, acc, truth, torques = plant_stream(
+        17e-6, 800.0, 4.6, seed=1, driven_support__stiffness_x_N_per_m=f * sup.stiffness_x_N_per_m,
+        driven_support__stiffness_y_N_per_m=f * sup.stiffness_y_N_per_m)
+    res = {}
+    for starts, n in (((), 30000), (EstimatorTuning().restart_starts, t_ns.size)):
+        tu = dataclasses.replace(EstimatorTuning(), restart_starts=starts)
+        est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
+        ests = [x for _, es in feed(est, segs[:n], t_ns[:n], acc[:n]) for x in es]
+        late = [x for x in ests if x.t_ns >= t_ns[n - 1] - 0.4e9 and x.t_ns in truth]
+        l_err = max(abs(x.center_distance_m - truth[x.t_ns].center_distance_m) for x in late)
+        res[bool(starts)] = (est.counters.restarts, late, l_err)
+        print("restart starts", bool(starts), "restarts", est.counters.restarts,
+              "clearance", ests[-1].bearing_clearance_m, "+/-", ests[-1].bearing_clearance_std_m,
+              ests[-1].health, "centre distance error over the last 0.4 s", l_err)
+    assert res[False][0] >= 1 and res[False][2] > 1e-6  # the failure this guards against
+    assert all(x.bearing_clearance_std_m > 5e-6 for x in res[False][1])
+    restarts, late, l_err = res[True]
+    assert restarts >= 1 and l_err < 0.2e-6
+    assert all(abs(x.bearing_clearance_m - 17e-6) < 0.35e-6 for x in late)
+    assert all(x.bearing_clearance_std_m < 0.3e-6 and x.health == "ok" for x in late)
