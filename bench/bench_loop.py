@@ -5,7 +5,9 @@ MCAP of inputs and outputs plus Rerun to an .rrd), replays the drive through the
 twin runs (decode, ordering, segments, tracker, sinks) and prints, measured in this run:
 
   end-to-end real-time factor: data time / wall time of the whole run as fast as it goes
-                               (decode + loop + sinks);
+                               (decode + loop + sinks); beside it the same after the first
+                               second of data (``STARTUP_S``: past the start-up, as a twin
+                               that runs for weeks, without the sinks' close);
   tracker real-time factor:    data time / wall time in segment building + tracker;
   latency p50 / p99:           wall time from an accelerometer block's arrival to the moment
                                the loop hands the block's last output (the UKF's estimate,
@@ -14,8 +16,9 @@ twin runs (decode, ordering, segments, tracker, sinks) and prints, measured in t
                                over the whole paced run and without its first second
                                (``STARTUP_S``: the start-up's backlog);
 
-and, once before and once after, the fixed yardstick of bench/yardstick.py: figures from
-machines or runs compare only as ratios to it. First the speed-up of one compiled propagation
+and, once before and once after, and right around each configuration, the fixed yardstick
+of bench/yardstick.py: figures from machines or runs compare only as ratios to it (these
+shared machines change speed within minutes). First the speed-up of one compiled propagation
 of the UKF's sigma points on several threads (twin.parallel_kernels) against the serial
 kernel. Each configuration runs a short warm-up first (numba compiles on first call).
 
@@ -338,7 +341,13 @@ def main() -> None:
                 if th is not None:
                     parallel_kernels.configure(threads=th)
                 for sinks in args.sinks.split(","):
-                    print(bench_config(rpm, kind, sinks == "on", msgs, args), flush=True)
+                    # this machine's speed moves within minutes (x0.6-1.7 seen within one
+                    # run): each figure with the yardstick timed right around it
+                    yb = yardstick_s()
+                    line = bench_config(rpm, kind, sinks == "on", msgs, args)
+                    ya = yardstick_s()
+                    print(f"{line} [yardstick {yb * 1e3:.0f} / {ya * 1e3:.0f} ms before / "
+                          "after]", flush=True)
     y1 = yardstick_s()
     print(yardstick_line(y1) + f"  [after; after/before x{y1 / y0:.2f}]", flush=True)
 
