@@ -327,7 +327,8 @@ class EstimatorTuning:
         ("support_stiffness", -0.5), ("support_stiffness", 0.5), ("hertz_constant", -0.5),
         ("hertz_constant", 0.5), ("", 0.0))
     """Where the n-th restart starts the identifiable stiffnesses, in turn: (parameter, its
-    prior mean plus this many prior sigmas; "": the prior mean). The likelihood need not have
+    prior mean plus this many prior sigmas; "", or a parameter the filter does not estimate:
+    the prior mean). The likelihood need not have
     one maximum: at 800 rpm with the driven support 20 % softer than the twin's, the filter
     from the prior mean went stiffer (+0.6 sigma) with the support damping 10 sigma off and
     restarted three times the same way (4 s `recovering`); from 10 % softer it locks in

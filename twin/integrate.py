@@ -64,6 +64,7 @@ and a separation per step need 3; physical states stay far below this)."""
 WORK_ROWS = 4
 """Rows of an RK4 step's work space: the stages k2, k3, k4 and the stage state."""
 
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _time_to_crossing(v: float, rate: float, pitch: float, min_dt: float) -> float:
     """Time until v crosses the next multiple of ``pitch`` in the direction of ``rate``."""
