@@ -370,10 +370,11 @@ class VirtualSensor(FilterLifecycle):
         ``estimator_health.MISMATCH_WINDOW_S``)."""
         return bool(self._rattle_left) or self.mismatch.lost
 
-    def _evidence(self) -> Health:
+    def _evidence(self, of_updates: Health | None = None) -> Health:
         """What the filter's innovations, steps, parameters and slow states' drift say of it
-        now."""
-        return Health.RECOVERING if self._drifting else self._evidence_of_updates()
+        now (``of_updates``: ``_evidence_of_updates()`` if already known)."""
+        return (Health.RECOVERING if self._drifting else
+                self._evidence_of_updates() if of_updates is None else of_updates)
 
     def _evidence_of_updates(self) -> Health:
         """``_evidence`` but for the drift test."""
@@ -411,7 +412,7 @@ class VirtualSensor(FilterLifecycle):
         mean, std = weighted_moments(aux, ukf.Wm, ukf.Wc)
         f = self.band_factor
         of_updates = self._evidence_of_updates()
-        evidence = Health.RECOVERING if self._drifting else of_updates
+        evidence = self._evidence(of_updates)
         if not self._starting or self.settling.active:  # a restart's start counts
             # a drift alone is a filter still converging on the plant, not missing it
             self.mismatch.add(of_updates is not Health.OK)

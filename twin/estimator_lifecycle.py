@@ -74,7 +74,6 @@ class FilterLifecycle:
         cycle_s = tu.update_every_samples * self.sample_period_s
         self.drift = SlowStateDrift(round(tu.slow_drift_window_s / cycle_s),
                                     round(tu.slow_drift_min_s / cycle_s), self.dim_x - I_THETA)
-        self._drifting = False
         self._drift_ratio = 0.0
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
@@ -146,12 +145,16 @@ class FilterLifecycle:
             return
         if self._starting or self._recovering_left or self._rattle_left:
             self.drift.clear()
-            self._drifting, self._drift_ratio = False, 0.0
+            self._drift_ratio = 0.0
             return
         i = slice(I_THETA, None)
         self.drift.add(ukf.x[i], ukf.P_prior[i, i] - ukf.P[i, i])
         self._drift_ratio = self.drift.ratio()
-        self._drifting = self._drift_ratio > tu.slow_drift_ratio
+
+    @property
+    def _drifting(self) -> bool:
+        """Whether the slow states' drift test reads a drift now."""
+        return self._drift_ratio > self.tuning.slow_drift_ratio
 
     @property
     def band_factor(self) -> float:

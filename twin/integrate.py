@@ -127,27 +127,16 @@ def advance_segment(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nd
 
 
 @njit(cache=True, error_model="numpy")
-def advance_segment_from(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
-                         comp_g: np.ndarray, clearance: float, max_step: float,
-                         dy0: np.ndarray, aux0: np.ndarray) -> int:
-    """:func:`advance_segment` whose first stage is given: ``dy0`` and ``aux0`` are the
-    right-hand side and the derived outputs at the segment's start (``rhs`` with
-    ``AUTO_FLANK`` and aux), e.g. those a caller has just computed at the end of the
-    previous segment when the inputs join continuously (:func:`inputs_join`). Both arrays
-    are used as work space and overwritten."""
-    return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, dy0, aux0, True,
-                    np.empty((WORK_ROWS, N_STATE)))
-
-
-@njit(cache=True, error_model="numpy")
 def advance_segment_in(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
                        comp_g: np.ndarray, clearance: float, max_step: float,
                        dy0: np.ndarray, aux0: np.ndarray, first_given: bool,
                        work: np.ndarray) -> int:
-    """:func:`advance_segment` (``first_given`` False) or :func:`advance_segment_from`
-    (True) in the caller's work space ``work`` (``WORK_ROWS``, N_STATE): a caller that
-    advances many segments allocates the stages once instead of once per segment, and
-    ``dy0``, ``aux0`` are always work space."""
+    """:func:`advance_segment` in the caller's work space: ``work`` (``WORK_ROWS``, N_STATE)
+    for the stages, so that a caller crossing many segments allocates them once, and
+    ``dy0``, ``aux0`` for the first stage (overwritten). With ``first_given`` they already
+    hold the right-hand side and the derived outputs at the segment's start (``rhs`` with
+    ``AUTO_FLANK`` and aux), e.g. those a caller has just computed at the end of the previous
+    segment where the inputs join continuously (:func:`inputs_join`)."""
     return _advance(y, seg, P, comp_p, comp_g, clearance, max_step, dy0, aux0, first_given,
                     work)
 
@@ -252,10 +241,13 @@ def run_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.ndar
     """
     dy = np.empty(N_STATE)
     aux = np.empty(N_AUX)
+    work = np.empty((WORK_ROWS, N_STATE))
     total = 0
     for i in range(segs.shape[0]):
         seg = segs[i]
-        total += advance_segment(y, seg, P, comp_p, comp_g, clearance, max_step)
+        # dy and aux are the first stage's work space, then the outputs at the end
+        total += advance_segment_in(y, seg, P, comp_p, comp_g, clearance, max_step, dy, aux,
+                                    False, work)
         rhs(seg[SEG_H], y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, dy,
             aux)
         for k in range(N_AUX):
@@ -276,8 +268,10 @@ def advance_batch(ys: np.ndarray, clearances: np.ndarray, seg: np.ndarray, P: np
 
     Each state gets its own bearing clearance and its own switching instants.
     """
+    k1, aux, work = np.empty(N_STATE), np.empty(N_AUX), np.empty((WORK_ROWS, N_STATE))
     for n in range(ys.shape[0]):
-        advance_segment(ys[n], seg, P, comp_p, comp_g, clearances[n], max_step)
+        advance_segment_in(ys[n], seg, P, comp_p, comp_g, clearances[n], max_step, k1, aux,
+                           False, work)
 
 
 @njit(cache=True, error_model="numpy")
