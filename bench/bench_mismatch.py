@@ -129,6 +129,9 @@ def cases() -> list[Case]:
                                                                    "0.5,-9.81,2,1"]))
     c.append(Case("K_b x1.2, 300 rpm", [_kb(1.2)], speed_rpm=300.0))
     c.append(Case("driven support x0.8, 800 rpm", _support(0.8), speed_rpm=800.0))
+    for axis, f in (("x", 0.6), ("y", 1.5)):  # a housing stiffer along one axis
+        c.append(Case(f"driven support k_{axis} x{f:g}",
+                      [f"driven_support.stiffness_{axis}_N_per_m={SUPPORT * f:.6g}"]))
     return c
 
 

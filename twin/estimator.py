@@ -39,7 +39,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
 from .estimator_health import FilterCounters, Health
-from .estimator_kernels import PARAMETER_COLUMNS, outputs_of_points, scaled_constants
+from .estimator_kernels import factor_columns, nominal_values, outputs_of_points, scaled_constants
 from .estimator_lifecycle import DIM_Z, I_THETA, FilterLifecycle
 from .estimator_outputs import (
     estimate_record,
@@ -47,12 +47,7 @@ from .estimator_outputs import (
     parameter_moments,
     weighted_moments,
 )
-from .estimator_safety import (
-    contract_points,
-    physical,
-    symmetric_positive,
-    usable_samples,
-)
+from .estimator_safety import contract_points, physical, symmetric_positive, usable_samples
 from .estimator_sensor import ANGLE_PARAMETERS, apply_sensor_states
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
@@ -118,9 +113,7 @@ class VirtualSensor(FilterLifecycle):
         self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
         """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
-        self._factor_columns = np.array(  # rows (state, constant's column): see scaled_constants
-            [(i, col) for name, i in self.parameter_index.items()
-             for col in PARAMETER_COLUMNS.get(name, ())], dtype=np.int64).reshape(-1, 2)
+        self._factor_columns = factor_columns(self.parameter_index)  # see scaled_constants
         self._consider = [self.parameter_index[n] for n in self.parameter_names
                           if roles[n] == "consider"]
         self.dim_x = dim_x = I_THETA + 1 + len(self.parameter_names)
@@ -139,9 +132,8 @@ class VirtualSensor(FilterLifecycle):
         self._prior_clearance = lognormal_moments(
             tu.clearance_prior_m, 0.0, (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2,
             LN_MIN, PUBLISHED_LN_MAX)
-        self._nominal = {n: model.P[PARAMETER_COLUMNS[n][0]] if n in PARAMETER_COLUMNS else 1.0
-                         for n in self.parameter_index}
-        """Each uncertain parameter's nominal value (SI; 1 for the gain, turns unused)."""
+        self._nominal = nominal_values(model.P, self.parameter_index)
+        """Each uncertain parameter's nominal value (SI; 1 for ratios, turns unused)."""
         std = self.prior_std()
         self._prior_parameters = {
             n: ((0.0, float(std[i])) if n in ANGLE_PARAMETERS else lognormal_moments(
@@ -360,9 +352,10 @@ class VirtualSensor(FilterLifecycle):
 
     def health(self, evidence: Health | None = None) -> Health:
         """The ``evidence``'s health (None: now), ``degraded`` at least while the bands are
-        held wide (``_held``)."""
+        held wide (``_held``) and while the clearance settles after (``MismatchWindow``)."""
         h = self._evidence() if evidence is None else evidence
-        return Health.DEGRADED if h is Health.OK and self._held else h
+        wide = self._held or self.mismatch.settling
+        return Health.DEGRADED if h is Health.OK and wide else h
 
     @property
     def _held(self) -> bool:
@@ -413,14 +406,15 @@ class VirtualSensor(FilterLifecycle):
         f = self.band_factor
         of_updates = self._evidence_of_updates()
         evidence = self._evidence(of_updates)
-        if not self._starting or self.settling.active:  # a restart's start counts
-            # a drift alone is a filter still converging on the plant, not missing it
-            self.mismatch.add(of_updates is not Health.OK)
         # the lognormal's own moments, not the points': with ln c as wide as its prior (no
         # data can bound it in rattle) a few points' e^theta swung 12 +- 5 to 35 +- 107 um
         # from one cycle to the next; unclipped at LN_MAX (not 546 +/- 0.15 um)
         own = lognormal_moments(tu.clearance_prior_m, ukf.x[I_THETA], ukf.P[I_THETA, I_THETA],
                                 LN_MIN, PUBLISHED_LN_MAX)
+        own_std = math.hypot(own[1], tu.clearance_model_std_m)
+        if not self._starting or self.settling.active:  # a restart's start counts
+            # a drift alone is a filter still converging on the plant, not missing it
+            self.mismatch.add(of_updates is not Health.OK, own[0], own_std)
         c = self._prior_clearance if self._held else (own[0], own[1] * f)
         mean, std = np.append(mean, c[0]), np.append(std * f, c[1])
         self.last_estimate = estimate_record(
@@ -433,8 +427,7 @@ class VirtualSensor(FilterLifecycle):
             nis=self.monitor.mean(), health=self.health(evidence).value,
             noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())),
             offsets=(self.offsets.mean, self.offsets.std) if tu.channel_offsets_free else None)
-        self.settling.add(own[0], math.hypot(own[1], tu.clearance_model_std_m),
-                          self._count * self.sample_period_s)
+        self.settling.add(own[0], own_std, self._count * self.sample_period_s)
         return mean[:N_AUX]
 
     @property

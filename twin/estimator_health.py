@@ -17,6 +17,7 @@ eccentricity.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
@@ -206,24 +207,39 @@ class MismatchWindow:
     (a mass eccentricity, a gravity in the wrong direction, a 5 % hot accelerometer, a sample
     of delay) biases the clearance by 4-30 um at a sigma of 0.2-0.9 um; health reads
     ``degraded`` or ``recovering`` 63-100 % of the time there, but no sigma the filter
-    computes knows how far off its mean is."""
+    computes knows how far off its mean is.
+
+    Once it leaves, ``settling`` until the clearance has stopped moving: its value a window
+    ago within 2 sigma of the newest. The evidence reads ``ok`` again before the clearance
+    has come back: measured on the load-step drive (3500 rpm, truth 17 um), the hold ended
+    while the filter's clearance still relaxed from 18.7 to 17.4 um at a 0.15 um sigma, and
+    health read ``ok`` 2.4 sigma off."""
 
     def __init__(self, window: int, enter_share: float = 0.5, leave_share: float = 0.1) -> None:
         self._flags: deque[bool] = deque(maxlen=max(1, window))
         self._enter = enter_share * self._flags.maxlen
         self._leave = leave_share * self._flags.maxlen
         self._bad = 0
-        self.lost = False
+        self.lost = self.settling = False
+        self._clearances: deque[float] = deque(maxlen=self._flags.maxlen)
 
-    def add(self, mismatch: bool) -> None:
+    def add(self, mismatch: bool, clearance_m: float = math.nan,
+            clearance_std_m: float = 0.0) -> None:
+        """One cycle's verdict, with the filter's own clearance and its std then."""
         if len(self._flags) == self._flags.maxlen:
             self._bad -= self._flags[0]
         self._flags.append(bool(mismatch))
         self._bad += bool(mismatch)
         if self._bad >= self._enter:
-            self.lost = True
-        elif self._bad <= self._leave and len(self._flags) == self._flags.maxlen:
-            self.lost = False
+            self.lost, self.settling = True, False
+        elif self._bad <= self._leave and len(self._flags) == self._flags.maxlen and self.lost:
+            self.lost, self.settling = False, True
+            self._clearances.clear()
+        if self.settling:
+            c = self._clearances
+            c.append(clearance_m)
+            # NaN (no clearance given) compares False: settled once the window is full
+            self.settling = len(c) < c.maxlen or abs(c[-1] - c[0]) > 2.0 * clearance_std_m
 
 
 class SlowStateDrift:

@@ -15,11 +15,29 @@ from numba import njit
 from .integrate import WORK_ROWS, advance_segment_in, inputs_join
 from .model import AUTO_FLANK, CM, CXG, CXP, CYG, CYP, EA, KB, KXG, KYG, N_AUX, N_STATE, SEG_H, rhs
 
-PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KXG, KYG),
+PARAMETER_COLUMNS = {"hertz_constant": (KB,), "support_stiffness": (KYG, KXG),
                      "mesh_damping": (CM,), "ste_amplitude": (EA,),
-                     "bearing_damping": (CXP, CYP), "support_damping": (CXG, CYG)}
+                     "bearing_damping": (CXP, CYP), "support_damping": (CXG, CYG),
+                     "support_anisotropy": (KXG,)}
 """Packed constants scaled by each uncertain parameter's factor exp(theta); the sensor's
-states act on the predicted samples instead (``twin.estimator_sensor``)."""
+states act on the predicted samples instead (``twin.estimator_sensor``). The support's
+stiffness scales k_y and k_x together, its anisotropy k_x alone (k_x / k_y)."""
+RATIO_PARAMETERS = ("support_anisotropy",)
+"""Reported as the factor itself (nominal 1), not as the constant it scales."""
+
+
+def factor_columns(index: dict[str, int]) -> np.ndarray:
+    """Rows (state, packed constant's column) of ``scaled_constants`` for the parameters at
+    the state ``index`` of each name, a state's columns adjacent."""
+    return np.array([(i, col) for name, i in index.items()
+                     for col in PARAMETER_COLUMNS.get(name, ())], dtype=np.int64).reshape(-1, 2)
+
+
+def nominal_values(P: np.ndarray, names) -> dict[str, float]:
+    """Each parameter's nominal value in the packed constants ``P`` (SI): the first constant
+    it scales; 1 for a ratio and for the sensor's states."""
+    return {n: 1.0 if n in RATIO_PARAMETERS or n not in PARAMETER_COLUMNS
+            else float(P[PARAMETER_COLUMNS[n][0]]) for n in names}
 
 
 @njit(cache=True, inline="always", error_model="numpy")

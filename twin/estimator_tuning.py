@@ -27,13 +27,14 @@ from .params import ParameterError, _check
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
 UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "ste_amplitude",
                         "bearing_damping", "support_damping", "sensor_gain",
-                        "sensor_turn_pinion", "sensor_turn_gear")
+                        "sensor_turn_pinion", "sensor_turn_gear", "support_anisotropy")
 """The parameters the filter may carry (in state order after ln c): the driving bearing's
-Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness k_x = k_y (one common
-factor), the mesh damping c_m (Appendix B), the amplitude e_a of the static transmission
+Hertz constant K_b (Table 2, Eq. 20), the driven support's stiffness (k_y, and k_x with
+it), the mesh damping c_m (Appendix B), the amplitude e_a of the static transmission
 error (Eq. 26), the driving bearing's damping c_b (Table 2, used as c_xp = c_yp), the
 driven support's damping c_x = c_y (one common factor), the accelerometers' common gain and
-the turn of each gear's x-y sensor pair (``twin.estimator_sensor``)."""
+the turn of each gear's x-y sensor pair (``twin.estimator_sensor``), and the support's
+anisotropy k_x / k_y (last: added after the others, so that their states keep their order)."""
 
 
 STATE_BOUND_FACTOR = 20.0
@@ -162,8 +163,19 @@ class EstimatorTuning:
     hertz_constant_walk_per_sqrt_s: float = 0.002
     support_stiffness: str = "estimate"
     support_stiffness_ln_std: float = 0.26
-    """Prior std of ln(k / k nominal) of the driven support: about +/-30 %."""
+    """Prior std of ln(k_y / k_y nominal) of the driven support (k_x moves with it): about
+    +/-30 %."""
     support_stiffness_walk_per_sqrt_s: float = 0.002
+    support_anisotropy: str = "estimate"
+    support_anisotropy_ln_std: float = 0.25
+    """Prior std of ln of the support's k_x / k_y against the nominal ratio: about -22 /
+    +28 %. A housing, its feet and its foundation are seldom as stiff across as up and down.
+    With one common factor, a plant whose k_x alone was x0.6 or x1.5 (3500 rpm, 4 s) held
+    the clearance on its prior for all 4 s (health ``recovering`` 94 %): the factor stayed
+    near 1 and the misfit went into the noise estimate (3-6 m/s^2 against 0.1). Estimated,
+    both end within 0.02 um, 100 % covered, locked within 0.2 s; k_y alone x0.6 or x1.5
+    within 1.1 s."""
+    support_anisotropy_walk_per_sqrt_s: float = 0.002
     mesh_damping: str = "estimate"
     mesh_damping_ln_std: float = 0.26
     """Prior std of ln(c_m / c_m nominal): about +/-30 %. The damping is strongly
@@ -200,7 +212,11 @@ class EstimatorTuning:
     3500 rpm the estimated gain is found to 0.1 % and the clearance stays put, but at
     1000 rpm, in the state in any role (estimate or consider, prior 2 or 5 %), it settled
     3 % off together with the damping and support (a common scale of the response) and the
-    clearance went 1-2 um off with health ``ok``. ``twin calibrate`` fits it instead."""
+    clearance went 1-2 um off with health ``ok``. ``twin calibrate`` fits it instead. Estimated
+    together with the support's anisotropy, a 4 % gain with turned pairs (3500 rpm) settled
+    at 1.0375 +- 0.00003 and the twin held the clearance's prior (health ``recovering``);
+    with the anisotropy fixed it found 1.0400: estimate the gain only with
+    ``support_anisotropy="fixed"``."""
     sensor_gain_walk_per_sqrt_s: float = 0.0
     sensor_turn_pinion: str = "estimate"
     sensor_turn_pinion_std_rad: float = 0.05

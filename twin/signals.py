@@ -169,7 +169,8 @@ class Estimate:
     hertz_constant_std_N_per_m1p5: float | None = None
     """Its one-sigma uncertainty."""
     support_stiffness_N_per_m: float | None = None
-    """Estimated stiffness of the driven gear's support, x (y scales with it)."""
+    """Estimated stiffness of the driven gear's support, y (x is k_y times the estimated
+    anisotropy, ``support_anisotropy`` in the twin's parameter estimates)."""
     support_stiffness_std_N_per_m: float | None = None
     """Its one-sigma uncertainty."""
     accel_noise_std_m_per_s2: float | None = None

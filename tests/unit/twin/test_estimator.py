@@ -290,7 +290,8 @@ def test_a_filter_whose_parameters_wandered_off_finds_the_plant_again(model):
     feed(est, segs[:k], t_ns[:k], acc[:k])
     assert est.parameter_names == ["hertz_constant", "support_stiffness", "mesh_damping",
                                    "ste_amplitude", "bearing_damping", "support_damping",
-                                   "sensor_turn_pinion", "sensor_turn_gear"]
+                                   "sensor_turn_pinion", "sensor_turn_gear",
+                                   "support_anisotropy"]
     est.ukf.x[I_THETA] = 0.631
     for name, v in (("hertz_constant", 0.048), ("support_stiffness", 0.195),
                     ("mesh_damping", -1.553), ("sensor_turn_pinion", -0.22),
@@ -564,10 +565,17 @@ def test_the_sensors_turns_are_estimated_not_blamed_on_the_clearance(model):
     """Accelerometer pairs turned 3 and -1.5 degrees: before the turn states the clearance
     went 2.4 um off for a 2 degree turn, with health ``ok``. The filter finds the turns
     within their bands and the clearance stays; a 4 % gain, when the gain is estimated too
-    (it is fixed by default), is found as well at this speed."""
+    (it is fixed by default) and the support's anisotropy is not, is found as well at this
+    speed. With both (see ``EstimatorTuning.sensor_gain``) the start settled the gain at
+    1.0375 +- 0.00003 and the twin held the clearance's prior: it must say so."""
     c_true = 17e-6
     fault = SensorModel(gain=(1.04,) * 4, misalignment_deg=(3.0, -1.5))
-    tuning = EstimatorTuning(sensor_gain="estimate")
+    both = EstimatorTuning(sensor_gain="estimate")
+    est, ests, truth = run_plant(model, c_true, 3500.0, 1.5, tuning=both, sensor=fault)
+    late = [x for x in ests if x.t_ns >= 1e9]
+    assert all(x.health != "ok" for x in late
+               if abs(x.bearing_clearance_m - c_true) > 2 * x.bearing_clearance_std_m)
+    tuning = EstimatorTuning(sensor_gain="estimate", support_anisotropy="fixed")
     est, ests, truth = run_plant(model, c_true, 3500.0, 1.5, tuning=tuning, sensor=fault)
     s = score(ests, truth, c_true, 1.0)
     assert s["c_err"] < 0.5e-6 and s["c_cov"] >= 0.9 and s["l_rms"] < 0.1e-6
@@ -715,11 +723,12 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
     the filter finds K_b, but the start-up leaves the STE amplitude and the dampings off at
     posterior sigmas that let them relax over seconds, and the centre distance stays more
     than 2 sigma off while every innovation test reads ``ok`` (52 % of the time after 1 s
-    with the drift test off). The slow states' martingale test sees the means move further
-    than their covariance allows: ``recovering``, never ``ok`` off, and the published sigmas
-    widened by the root of its ratio, so that the band covers the truth again. The
-    estimates themselves are the same with it off. On the plant equal to the model it stays
-    quiet."""
+    with the drift test off; 9 % since health also waits for the clearance to settle after
+    a mismatch hold, ``MismatchWindow.settling``). The slow states' martingale test sees
+    the means move further than their covariance allows: ``recovering``, never ``ok`` off,
+    and the published sigmas widened by the root of its ratio, so that the band covers the
+    truth again. The estimates themselves are the same with it off. On the plant equal to
+    the model it stays quiet."""
     kb = 1.2 * song2025().bearing.hertz_constant_N_per_m1p5
     runs = {}
     for plant_kb in (kb, None):
@@ -739,7 +748,7 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
                                                          late, 1.0 - off.mean())
             print("K_b x1.2" if plant_kb else "nominal", "drift ratio", ratio,
                   "ok while off", np.mean(off & ok), "ok", ok.mean(), "covered", 1 - off.mean())
-    assert runs[(True, False)][0] > 0.2  # the failure this guards against is there
+    assert runs[(True, False)][0] > 0.05  # the failure this guards against is there
     assert runs[(True, False)][3] < 0.8
     assert runs[(True, True)][0] == 0.0
     # both estimates inside their widened 2 sigma: 0.89 here (0.48 with the drift test off),
@@ -783,3 +792,32 @@ def test_a_restart_starts_where_the_last_start_did_not_lead(model):
     assert restarts >= 1 and l_err < 0.2e-6
     assert all(abs(x.bearing_clearance_m - 17e-6) < 0.35e-6 for x in late)
     assert all(x.bearing_clearance_std_m < 0.3e-6 and x.health == "ok" for x in late)
+
+
+def test_a_support_stiffer_along_one_axis_is_found(model):
+    """3500 rpm, the driven support's k_x alone 0.6 times the twin's (k_y nominal),
+    uncalibrated: with one common factor for k_x and k_y the model cannot represent it, the
+    misfit went into the noise estimate and the twin held the clearance's prior. The
+    support's anisotropy k_x / k_y in the state finds it: the clearance within 0.35 um and
+    ``ok``, the ratio k_x / k_y within 3 of its sigmas of 0.6."""
+    sup = song2025().driven_support
+    segs, t_ns, acc, truth, torques = plant_stream(
+        17e-6, 3500.0, 1.2, seed=1,
+        driven_support__stiffness_x_N_per_m=0.6 * sup.stiffness_x_N_per_m)
+    res = {}
+    for role in ("fixed", "estimate"):
+        tu = dataclasses.replace(EstimatorTuning(), support_anisotropy=role)
+        est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
+        ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
+        late = [x for x in ests if x.t_ns >= t_ns[-1] - 0.3e9]
+        res[role] = late
+        print(role, ests[-1].bearing_clearance_m, "+/-", ests[-1].bearing_clearance_std_m,
+              ests[-1].health, est.parameter_estimates().get("support_anisotropy"),
+              "noise", est.noise_std_m_per_s2)
+        if role == "estimate":
+            ratio, ratio_std = est.parameter_estimates()["support_anisotropy"]
+            assert abs(ratio - 0.6) < 3.0 * ratio_std + 0.01
+            assert est.noise_std_m_per_s2.max() < 0.15  # the sensor's 0.1, not the misfit
+    assert all(x.bearing_clearance_std_m > 5e-6 or x.health != "ok" for x in res["fixed"])
+    assert all(abs(x.bearing_clearance_m - 17e-6) < 0.35e-6 and x.health == "ok"
+               for x in res["estimate"])

@@ -25,6 +25,31 @@ def test_lost_after_half_the_window_and_found_after_nine_tenths_good():
     assert not w.lost  # 2 of 20
 
 
+def test_after_the_hold_it_settles_until_the_clearance_stops_moving():
+    w = MismatchWindow(10)
+    for _ in range(10):
+        w.add(True, 20e-6, 0.1e-6)
+    assert w.lost and not w.settling
+    c = 20e-6
+    for _ in range(9):
+        w.add(False, c, 0.1e-6)
+    assert not w.lost and w.settling  # left the hold: a window of clearances to judge
+    for _ in range(30):  # relaxing 0.03 um a cycle: 0.27 um a window, 2 sigma is 0.2
+        c -= 0.03e-6
+        w.add(False, c, 0.1e-6)
+        assert w.settling
+    for k in range(10):  # still: settled once the newest is within 2 sigma of a window ago
+        w.add(False, c, 0.1e-6)
+        assert w.settling == (k < 2)  # a window ago 0.03 um x (8 - k) above: > 0.2 um?
+    for _ in range(5):
+        w.add(True, c, 0.1e-6)
+    assert w.lost and not w.settling
+    w2 = MismatchWindow(4)
+    for f in (False,) * 8:
+        w2.add(f)  # never lost: never settling, with or without a clearance
+        assert not w2.settling
+
+
 @given(st.lists(st.booleans(), max_size=200), st.integers(1, 60))
 def test_the_window_agrees_with_counting_by_hand(flags, n):
     w, lost = MismatchWindow(n), False

@@ -379,8 +379,9 @@ def test_parameter_roles_set_the_state(model):
         support_stiffness="fixed", mesh_damping="consider"))
     assert est.parameter_names == ["hertz_constant", "mesh_damping", "ste_amplitude",
                                    "bearing_damping", "support_damping",
-                                   "sensor_turn_pinion", "sensor_turn_gear"]
-    assert est.dim_x == 18
+                                   "sensor_turn_pinion", "sensor_turn_gear",
+                                   "support_anisotropy"]
+    assert est.dim_x == 19
     q = est.process_noise(4e-3, 100.0)
     assert q[est.parameter_index["mesh_damping"]].max() == 0.0  # a consider state never walks
     sd = est.prior_std()
