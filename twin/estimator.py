@@ -47,7 +47,13 @@ from .estimator_outputs import (
     parameter_moments,
     weighted_moments,
 )
-from .estimator_safety import contract_points, physical, symmetric_positive, usable_samples
+from .estimator_safety import (
+    clip_parameters,
+    contract_points,
+    physical,
+    symmetric_positive,
+    usable_samples,
+)
 from .estimator_sensor import ANGLE_PARAMETERS, apply_sensor_states
 from .estimator_tuning import EstimatorTuning
 from .estimator_ukf import BatchedUKF, CachedSimplexSigmaPoints, PropagatedPoints, robust_sqrt
@@ -313,6 +319,8 @@ class VirtualSensor(FilterLifecycle):
             self.monitor.add(ratio)
             if rows is not None and not (self._rattle_left or self._recovering_left):
                 self.offsets.learn(rows, sig, (ukf.SI @ ukf.y)[span:], np.diag(ukf.SI)[span:])
+            if (b := tu.parameter_bound_sigmas) > 0.0:
+                clip_parameters(ukf.x, list(self.parameter_index.values()), self.prior_std(), b)
             ukf.P = symmetric_positive(ukf.P)
             self.log_likelihood += stacked_log_likelihood(nis, e_perp, ukf.S, self.noise_var, ok)
         if self._recovering_left > 0:
@@ -354,8 +362,7 @@ class VirtualSensor(FilterLifecycle):
         """The ``evidence``'s health (None: now), ``degraded`` at least while the bands are
         held wide (``_held``) and while the clearance settles after (``MismatchWindow``)."""
         h = self._evidence() if evidence is None else evidence
-        wide = self._held or self.mismatch.settling
-        return Health.DEGRADED if h is Health.OK and wide else h
+        return Health.DEGRADED if h is Health.OK and (self._held or self.mismatch.settling) else h
 
     @property
     def _held(self) -> bool:

@@ -39,6 +39,9 @@ DIM_Z = 4
 """Measured channels: a_xp, a_yp, a_xg, a_yg."""
 I_THETA = N_STATE
 """State index of ln(c / c_prior); the uncertain parameters follow it."""
+DRIFT_RELEASE = 0.5
+"""A drift read above ``EstimatorTuning.slow_drift_ratio`` holds until the ratio falls
+below this share of it."""
 
 
 class FilterLifecycle:
@@ -74,7 +77,8 @@ class FilterLifecycle:
         cycle_s = tu.update_every_samples * self.sample_period_s
         self.drift = SlowStateDrift(round(tu.slow_drift_window_s / cycle_s),
                                     round(tu.slow_drift_min_s / cycle_s), self.dim_x - I_THETA)
-        self._drift_ratio = 0.0
+        self._drift_ratio, self._drifting = 0.0, False
+        """The slow states' drift ratio, and whether it reads a drift (``_watch_drift``)."""
         self._cold = y0 is None and tu.presettle_s > 0.0
         self.last_estimate: Estimate | None = None
         self.cycle_estimates: list[Estimate] = []
@@ -145,16 +149,15 @@ class FilterLifecycle:
             return
         if self._starting or self._recovering_left or self._rattle_left:
             self.drift.clear()
-            self._drift_ratio = 0.0
+            self._drift_ratio, self._drifting = 0.0, False
             return
         i = slice(I_THETA, None)
         self.drift.add(ukf.x[i], ukf.P_prior[i, i] - ukf.P[i, i])
-        self._drift_ratio = self.drift.ratio()
-
-    @property
-    def _drifting(self) -> bool:
-        """Whether the slow states' drift test reads a drift now."""
-        return self._drift_ratio > self.tuning.slow_drift_ratio
+        self._drift_ratio = r = self.drift.ratio()
+        # with hysteresis: at 300 rpm with K_b x1.2 the ratio dipped to 3.1-3.9 for a cycle
+        # or two between readings of 5-8 while the centre distance stayed 2.0-2.2 sigma off
+        hi = tu.slow_drift_ratio
+        self._drifting = r > hi or (self._drifting and r > DRIFT_RELEASE * hi)
 
     @property
     def band_factor(self) -> float:

@@ -84,6 +84,14 @@ def contract_points(points: np.ndarray, wm: np.ndarray, wc: np.ndarray,
     return True
 
 
+def clip_parameters(x: np.ndarray, states: list[int], prior_std: np.ndarray,
+                    sigmas: float) -> None:
+    """Clip the mean ``x`` in place at ``states`` to +/- ``sigmas`` of their ``prior_std``
+    (the state's whole prior std vector; logarithms, or angles, about their nominal 0)."""
+    bound = sigmas * prior_std[states]
+    x[states] = np.clip(x[states], -bound, bound)
+
+
 def reinflated(p: np.ndarray, factor: float, first_capped: int,
                prior_var: np.ndarray) -> np.ndarray:
     """``p`` with every variance times ``factor``, correlations kept; from index

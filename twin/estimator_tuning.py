@@ -308,6 +308,15 @@ class EstimatorTuning:
     parameter_drift_sigmas: float = 3.0
     """Health is ``degraded`` while an estimated parameter lies this many prior stds from its
     nominal value: the model no longer describes the gearbox within its priors."""
+    parameter_bound_sigmas: float = 4.0
+    """No update leaves an estimated parameter's mean further than this many prior stds from
+    its nominal value (the mean is clipped there, its covariance kept; 0: unbounded). Early in
+    a start the dampings took up a stiffness's misfit: with K_b x0.7 (3500 rpm,
+    uncalibrated) the bearing's damping ran to +8.7 prior sigma and the support's to +2.8
+    within 0.2 s, the filter recovered and restarted, and locked at 2.6 s; bounded at 4, at
+    1.2 s without a restart, and the 800 rpm driven support x0.8 at 2.65 s instead of 3.9.
+    A plant beyond it (bearing damping x4, 5.5 sigma) still reads ``degraded`` and holds its
+    prior: the bound lies above ``parameter_drift_sigmas``, which it must."""
     slow_drift_ratio: float = 4.0
     """Health reads ``recovering`` while the martingale test of the slow states
     (``estimator_health.SlowStateDrift``) is above this ratio; 0: off. The start-up can leave
@@ -420,6 +429,10 @@ class EstimatorTuning:
                      "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2",
                      "slow_drift_window_s", "slow_drift_min_s"):
             _check(name, getattr(self, name), 0.0)
+        b = self.parameter_bound_sigmas
+        if b != 0.0 and not self.parameter_drift_sigmas < b < 1e3:
+            raise ParameterError(f"parameter_bound_sigmas = {b!r} is out of range: 0 (off) or "
+                                 f"above parameter_drift_sigmas ({self.parameter_drift_sigmas})")
         for start in self.restart_starts:
             if (not isinstance(start, tuple) or len(start) != 2
                     or start[0] not in ("", *UNCERTAIN_PARAMETERS)

@@ -722,9 +722,8 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
     """300 rpm, the plant's bearing 20 % stiffer than the twin's (K_b x1.2), uncalibrated:
     the filter finds K_b, but the start-up leaves the STE amplitude and the dampings off at
     posterior sigmas that let them relax over seconds, and the centre distance stays more
-    than 2 sigma off while every innovation test reads ``ok`` (52 % of the time after 1 s
-    with the drift test off; 9 % since health also waits for the clearance to settle after
-    a mismatch hold, ``MismatchWindow.settling``). The slow states' martingale test sees
+    than 2 sigma off while every innovation test reads ``ok`` (30 % of the time after 1 s
+    with the drift test off). The slow states' martingale test sees
     the means move further than their covariance allows: ``recovering``, never ``ok`` off,
     and the published sigmas widened by the root of its ratio, so that the band covers the
     truth again. The estimates themselves are the same with it off. On the plant equal to
@@ -748,7 +747,7 @@ def test_a_parameter_the_start_up_left_off_does_not_read_ok(model):
                                                          late, 1.0 - off.mean())
             print("K_b x1.2" if plant_kb else "nominal", "drift ratio", ratio,
                   "ok while off", np.mean(off & ok), "ok", ok.mean(), "covered", 1 - off.mean())
-    assert runs[(True, False)][0] > 0.05  # the failure this guards against is there
+    assert runs[(True, False)][0] > 0.15  # the failure this guards against is there
     assert runs[(True, False)][3] < 0.8
     assert runs[(True, True)][0] == 0.0
     # both estimates inside their widened 2 sigma: 0.89 here (0.48 with the drift test off),
@@ -821,3 +820,27 @@ def test_a_support_stiffer_along_one_axis_is_found(model):
     assert all(x.bearing_clearance_std_m > 5e-6 or x.health != "ok" for x in res["fixed"])
     assert all(abs(x.bearing_clearance_m - 17e-6) < 0.35e-6 and x.health == "ok"
                for x in res["estimate"])
+
+
+def test_a_damping_does_not_take_up_a_stiffness_misfit(model):
+    """3500 rpm, the plant's K_b 0.7 times the twin's, uncalibrated: early in the start the
+    dampings took up the stiffness's misfit (the bearing's ran to +8.7 prior sigma within
+    0.2 s), the filter recovered and restarted. Its parameters' means bounded at 4 prior
+    sigma (``parameter_bound_sigmas``), it locks without a restart."""
+    kb = 0.7 * song2025().bearing.hertz_constant_N_per_m1p5
+    segs, t_ns, acc, truth, torques = plant_stream(
+        17e-6, 3500.0, 2.4, seed=1, bearing__hertz_constant_N_per_m1p5=kb)
+    res = {}
+    for bound in (0.0, EstimatorTuning().parameter_bound_sigmas):
+        tu = dataclasses.replace(EstimatorTuning(), parameter_bound_sigmas=bound)
+        est = VirtualSensor.from_params(song2025(), *torques, model=model, tuning=tu)
+        ests = [x for _, es in feed(est, segs, t_ns, acc) for x in es]
+        i = list(est.parameter_index.values())
+        res[bound] = (est.counters.restarts, ests[-1], np.max(np.abs(est.ukf.x[i])
+                                                                / est.prior_std()[i]))
+        print("bound", bound, "restarts", est.counters.restarts, ests[-1].bearing_clearance_m,
+              ests[-1].health, "K_b", est.parameter_estimates()["hertz_constant"])
+    assert res[0.0][0] >= 1  # the failure this guards against
+    restarts, last, worst = res[4.0]
+    assert restarts == 0 and worst <= 4.0 + 1e-12
+    assert abs(last.bearing_clearance_m - 17e-6) < 0.35e-6 and last.health == "ok"

@@ -5,6 +5,7 @@ used through its documented hooks only."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 
 import numpy as np
@@ -367,6 +368,12 @@ def test_tuning_is_validated_and_lives_apart_from_the_parameters():
         EstimatorTuning(hertz_constant="guess")
     with pytest.raises(ParameterError, match="support_stiffness_ln_std"):
         EstimatorTuning(support_stiffness_ln_std=-0.1)
+    with pytest.raises(ParameterError, match="support_anisotropy_ln_std"):
+        EstimatorTuning(support_anisotropy_ln_std=-0.1)
+    for b in (2.0, 3.0, -1.0, math.inf):  # at or below the drift test's 3: a bound it hides
+        with pytest.raises(ParameterError, match="parameter_bound_sigmas"):
+            EstimatorTuning(parameter_bound_sigmas=b)
+    EstimatorTuning(parameter_bound_sigmas=0.0)  # unbounded
     assert "estimator" not in song2025().to_dict()
     # a parameter file written before the move still loads; its filter settings are ignored
     old = song2025().to_dict()
