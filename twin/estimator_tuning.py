@@ -350,14 +350,18 @@ class EstimatorTuning:
     the plant but not consistent with it) keep the estimate."""
     restart_starts: tuple[tuple[str, float], ...] = (
         ("support_stiffness", -0.5), ("support_stiffness", 0.5), ("hertz_constant", -0.5),
-        ("hertz_constant", 0.5), ("", 0.0))
+        ("hertz_constant", 0.5), ("", 0.0), ("support_stiffness", -1.5),
+        ("support_stiffness", 1.5), ("hertz_constant", -1.5), ("hertz_constant", 1.5))
     """Where the n-th restart starts the identifiable stiffnesses, in turn: (parameter, its
     prior mean plus this many prior sigmas; "", or a parameter the filter does not estimate:
     the prior mean). The likelihood need not have
     one maximum: at 800 rpm with the driven support 20 % softer than the twin's, the filter
     from the prior mean went stiffer (+0.6 sigma) with the support damping 10 sigma off and
     restarted three times the same way (4 s `recovering`); from 10 % softer it locks in
-    0.17 s. A start no better than the last is the same failure again."""
+    0.17 s. A start no better than the last is the same failure again. The near starts
+    first, then the far ones: at 1000 rpm with the support x1.5 (+1.6 sigma) the five near
+    starts failed in turn for 12 s (10 restarts); the seventh restart, 1.5 sigma stiffer,
+    locked (within 1 um from 9.8 s, 16.89 +- 0.17 um at 12 s)."""
     restart_settle_s: float = 1.0
     """Least data time after a restart during which health reads ``recovering``, and longer
     while the clearance still moves by more than 2 sigma over ``nis_window_updates``

@@ -844,3 +844,21 @@ def test_a_damping_does_not_take_up_a_stiffness_misfit(model):
     restarts, last, worst = res[4.0]
     assert restarts == 0 and worst <= 4.0 + 1e-12
     assert abs(last.bearing_clearance_m - 17e-6) < 0.35e-6 and last.health == "ok"
+
+
+def test_restarts_try_far_starts_once_the_near_ones_failed(model):
+    """The n-th restart starts the stiffnesses where ``restart_starts`` says, in turn: half a
+    prior sigma either side first, then the prior mean, then 1.5 sigma either side (at
+    1000 rpm with the support x1.5 the near ones failed for 12 s; the far one locked)."""
+    segs, _, _, _, torques = plant_stream(17e-6, 1000.0, 0.02, seed=1)
+    est = VirtualSensor.from_params(song2025(), *torques, model=model)
+    sd = est.prior_std()
+    starts = []
+    for _ in range(2 * len(est.tuning.restart_starts)):
+        est._restart(segs[0])
+        starts.append(tuple(round(float(est.ukf.x[est.parameter_index[n]] / sd[
+            est.parameter_index[n]]), 9) for n in ("support_stiffness", "hertz_constant")))
+    near = [(-0.5, 0.0), (0.5, 0.0), (0.0, -0.5), (0.0, 0.5), (0.0, 0.0)]
+    far = [(-1.5, 0.0), (1.5, 0.0), (0.0, -1.5), (0.0, 1.5)]
+    assert starts == 2 * (near + far)  # and round again
+    assert est.counters.restarts == 18
