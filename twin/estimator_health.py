@@ -164,12 +164,13 @@ class RecoveryStreak:
         self._last = update
 
 
-class RestartSettling:
-    """After a restart (:meth:`start`), settling until ``settle_s`` of data has passed and the
-    clearance has stopped moving: its mean over the last ``window`` estimates within 2 sigma
-    of the newest. After the restart of ``EstimatorTuning.restart_after_recoveries``, 1 s
-    alone left the clearance 1.2 um off at a 0.2 um sigma, still climbing; once settled, it
-    stays so until the next restart."""
+class ClearanceSettling:
+    """After a start (:meth:`start`: a restart, or the end of a ``MismatchWindow`` hold),
+    settling until ``settle_s`` of data has passed and the clearance has stopped moving: its
+    value ``window`` estimates ago within 2 sigma of the newest (a NaN clearance: settled
+    once the window is full). After the restart of
+    ``EstimatorTuning.restart_after_recoveries``, 1 s alone left the clearance 1.2 um off at
+    a 0.2 um sigma, still climbing; once settled, it stays so until the next start."""
 
     def __init__(self, settle_s: float, window: int) -> None:
         self.settle_s, self.active = settle_s, False
@@ -179,8 +180,8 @@ class RestartSettling:
         self.active = True
         self._c.clear()
 
-    def add(self, clearance_m: float, clearance_std_m: float, data_s: float) -> None:
-        """The filter's newest clearance and its std, ``data_s`` of data after the restart."""
+    def add(self, clearance_m: float, clearance_std_m: float, data_s: float = 0.0) -> None:
+        """The filter's newest clearance and its std, ``data_s`` of data after the start."""
         if not self.active:
             return
         self._c.append(clearance_m)
@@ -220,8 +221,12 @@ class MismatchWindow:
         self._enter = enter_share * self._flags.maxlen
         self._leave = leave_share * self._flags.maxlen
         self._bad = 0
-        self.lost = self.settling = False
-        self._clearances: deque[float] = deque(maxlen=self._flags.maxlen)
+        self.lost = False
+        self._settle = ClearanceSettling(0.0, self._flags.maxlen)
+
+    @property
+    def settling(self) -> bool:
+        return self._settle.active
 
     def add(self, mismatch: bool, clearance_m: float = math.nan,
             clearance_std_m: float = 0.0) -> None:
@@ -231,15 +236,11 @@ class MismatchWindow:
         self._flags.append(bool(mismatch))
         self._bad += bool(mismatch)
         if self._bad >= self._enter:
-            self.lost, self.settling = True, False
+            self.lost, self._settle.active = True, False
         elif self._bad <= self._leave and len(self._flags) == self._flags.maxlen and self.lost:
-            self.lost, self.settling = False, True
-            self._clearances.clear()
-        if self.settling:
-            c = self._clearances
-            c.append(clearance_m)
-            # NaN (no clearance given) compares False: settled once the window is full
-            self.settling = len(c) < c.maxlen or abs(c[-1] - c[0]) > 2.0 * clearance_std_m
+            self.lost = False
+            self._settle.start()
+        self._settle.add(clearance_m, clearance_std_m)
 
 
 class SlowStateDrift:

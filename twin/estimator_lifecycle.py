@@ -18,11 +18,11 @@ import numpy as np
 
 from .estimator_health import (
     MISMATCH_WINDOW_S,
+    ClearanceSettling,
     MismatchWindow,
     NisMonitor,
     RecoveryStreak,
     ResidualWhiteness,
-    RestartSettling,
     SlowStateDrift,
 )
 from .estimator_offsets import ChannelOffsets
@@ -66,7 +66,7 @@ class FilterLifecycle:
         self.log_likelihood = 0.0
         self._rejected_in_a_row = self._recovering_left = 0
         self.streak = RecoveryStreak(2 * tu.recovery_updates)
-        self.settling = RestartSettling(tu.restart_settle_s, tu.nis_window_updates)
+        self.settling = ClearanceSettling(tu.restart_settle_s, tu.nis_window_updates)
         self._count = self._cycles = self._rattle_left = 0
         self.mismatch = MismatchWindow(round(
             MISMATCH_WINDOW_S / (tu.update_every_samples * self.sample_period_s)))

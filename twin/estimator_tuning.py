@@ -365,7 +365,7 @@ class EstimatorTuning:
     restart_settle_s: float = 1.0
     """Least data time after a restart during which health reads ``recovering``, and longer
     while the clearance still moves by more than 2 sigma over ``nis_window_updates``
-    (``estimator_health.RestartSettling``): it converges from its prior again, and after the
+    (``estimator_health.ClearanceSettling``): it converges from its prior again, and after the
     restart above it was 1.2 um off at a 0.2 um sigma 0.7 s later."""
     accel_limit_m_per_s2: float = 2e4
 

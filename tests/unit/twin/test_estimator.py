@@ -14,7 +14,7 @@ import pytest
 from twin import estimator as estimator_module
 from twin.drives import Drive
 from twin.estimator import I_THETA, VirtualSensor
-from twin.estimator_health import RecoveryStreak, RestartSettling
+from twin.estimator_health import ClearanceSettling, RecoveryStreak
 from twin.estimator_outputs import lognormal_moments
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
@@ -254,7 +254,7 @@ def test_recoveries_back_to_back_restart_from_the_prior(converged):
 
 
 def test_after_a_restart_health_waits_for_the_clearance_to_stop_moving():
-    settle = RestartSettling(1.0, 40)
+    settle = ClearanceSettling(1.0, 40)
     settle.add(15e-6, 0.2e-6, 2.0)
     assert not settle.active  # never restarted
     settle.start()
