@@ -191,6 +191,11 @@ class CalibrationResult:
                 "log_likelihood": self.log_likelihood, "iterations": self.iterations,
                 "wall_s": self.wall_s}
 
+    def high_band_power_ratio(self) -> dict[str, float]:
+        """:func:`high_band_power_ratio` of the samples and the fitted model's."""
+        return high_band_power_ratio(self.measured, self.measured - self.residual,
+                                     self.sample_rate_hz)
+
     def spectrum_bands(self, n_bands: int = 40) -> dict:
         """Amplitude spectra of the measured signal and of the residual, per channel, as the
         RMS amplitude in log-spaced bands (for the parameter file; the PNG shows them whole)."""
@@ -205,6 +210,40 @@ class CalibrationResult:
                         for b in range(n_bands)]
                 out[f"{ch}_{label}_m_per_s2"] = [float(f"{v:.4g}") for v in band]
         return out
+
+
+HIGH_BAND_SHARE = 0.4
+"""Lower edge, as a share of the sample rate, of the band up to Nyquist in which
+``high_band_power_ratio`` compares the samples with the fitted model."""
+LOWPASS_SUSPECT_RATIO = 0.9
+"""Below this ratio on any channel ``twin calibrate`` warns that the samples look low-passed.
+Measured on the simulated plant (1 s at 1000, 2000 and 3500 rpm, against its own unfiltered
+samples): a fourth-order Butterworth at 3 kHz reads 0.03-0.14, at 4 kHz 0.20-0.51, at
+4.9 kHz 0.51-0.81; white noise of 0.1 and 1 m/s^2, a gain of 0.9 or a 100 us delay
+0.998-1.002."""
+
+
+def high_band_power_ratio(measured: np.ndarray, model: np.ndarray, sample_rate_hz: float
+                          ) -> dict[str, float]:
+    """Per channel, the power of ``measured`` above ``HIGH_BAND_SHARE`` times the sample rate
+    over that of ``model`` (both (m, 4)), divided by the ratio of their whole powers (so
+    that a gain cancels); NaN for a channel without samples. 1 when the samples are read as
+    the twin reads its model, below 1 behind an anti-alias low-pass, which takes out what the
+    model puts near Nyquist (README, Known limits, "Anti-aliased accelerometers")."""
+    out = {}
+    for j, ch in enumerate(ACCEL_CHANNELS):
+        ok = np.isfinite(measured[:, j]) & np.isfinite(model[:, j])
+        if ok.mean() < 0.9:
+            out[ch] = float("nan")
+            continue
+        powers = []
+        for x in (measured[ok, j], model[ok, j]):
+            f, a = amplitude_spectrum(x, sample_rate_hz)
+            top = f >= HIGH_BAND_SHARE * sample_rate_hz
+            powers.append((float(a[top] @ a[top]), float(a @ a)))
+        (mt, ma), (dt, da) = powers
+        out[ch] = (mt / dt) / (ma / da) if min(mt, ma, dt, da) > 0.0 else float("nan")
+    return out
 
 
 def _rms(x: np.ndarray) -> dict[str, float]:
@@ -415,4 +454,5 @@ def calibration_record(result: CalibrationResult, drive_path: str, clearance_m: 
         "sensor_corrections": result.sensor,
         "multistart": result.multistart,
         "residual_spectrum": result.spectrum_bands(),
+        "high_band_power_ratio": result.high_band_power_ratio(),
     }

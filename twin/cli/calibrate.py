@@ -173,6 +173,16 @@ def _print_summary(args: argparse.Namespace, drive, result, fig: str | None, pri
         print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
               f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
               "drive; fit the sensor.* knobs again with the others")
+    from twin.calibrate import HIGH_BAND_SHARE, LOWPASS_SUSPECT_RATIO
+
+    ratios = result.high_band_power_ratio()
+    low = {c: r for c, r in ratios.items() if r < LOWPASS_SUSPECT_RATIO}  # NaN: never
+    if low:
+        shares = ", ".join(f"{c} {r:.0%}" for c, r in low.items())
+        print(f"  warning: above {HIGH_BAND_SHARE * result.sample_rate_hz:.0f} Hz the samples "
+              f"hold {shares} of the share of power the fitted model puts there: they look "
+              "low-passed (an anti-alias filter?), and the twin models unfiltered samples "
+              "(README, Known limits, \"Anti-aliased accelerometers\")")
     if check is not None:
         verdict = "passed" if check["passed"] else "FAILED"
         print(f"  check {verdict}: the fitted twin finds {check['clearance_m'] * 1e6:.2f} +/- "
