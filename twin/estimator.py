@@ -38,6 +38,7 @@ import time
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
+from .antialias import AntiAliasFilter
 from .estimator_health import FilterCounters, Health
 from .estimator_kernels import factor_columns, nominal_values, outputs_of_points, scaled_constants
 from .estimator_lifecycle import DIM_Z, I_THETA, FilterLifecycle
@@ -108,16 +109,18 @@ class VirtualSensor(FilterLifecycle):
     """
 
     def __init__(self, model: Model, y0: np.ndarray, tuning: EstimatorTuning | None = None,
-                 *, sample_period_s: float = 1e-4) -> None:
+                 *, sample_period_s: float = 1e-4, antialias: tuple[float, int] | None = None
+                 ) -> None:
         self.model = model
         self.tuning = tu = EstimatorTuning() if tuning is None else tuning
         self.sample_period_s = float(sample_period_s)
+        self.antialias = None if antialias is None else AntiAliasFilter(  # (Hz, order)
+            *antialias, 1.0 / self.sample_period_s)
         self.scale = np.concatenate((np.full(5, tu.position_scale_m),
                                      np.full(5, tu.velocity_scale_m_per_s)))
         self._spread_bound, self._state_bound = tu.coordinate_bound(), tu.state_bound()
         roles = tu.parameter_roles()
-        self.parameter_names = [n for n, r in roles.items() if r != "fixed"]
-        """Uncertain parameters in the state, in order (state index I_THETA + 1 + i)."""
+        self.parameter_names = [n for n, r in roles.items() if r != "fixed"]  # in state order
         self.parameter_index = {n: I_THETA + 1 + i for i, n in enumerate(self.parameter_names)}
         self._factor_columns = factor_columns(self.parameter_index)  # see scaled_constants
         self._consider = [self.parameter_index[n] for n in self.parameter_names
@@ -133,20 +136,18 @@ class VirtualSensor(FilterLifecycle):
                                        points=PropagatedPoints(p))
                          for k, p in self._filters.items()}
         self.ukf = self._filters[tu.sigma_points]
-        self._y0 = np.array(y0, dtype=np.float64)
-        self._pred_acc, self._rattle_left = np.empty((0, 0, 4)), 0
+        self._y0, self._pred_acc, self._rattle_left = np.array(y0, dtype=float), None, 0
         self._prior_clearance = lognormal_moments(
             tu.clearance_prior_m, 0.0, (tu.clearance_prior_std_m / tu.clearance_prior_m) ** 2,
             LN_MIN, PUBLISHED_LN_MAX)
-        self._nominal = nominal_values(model.P, self.parameter_index)
-        """Each uncertain parameter's nominal value (SI; 1 for ratios, turns unused)."""
+        self._nominal = nominal_values(model.P, self.parameter_index)  # SI; ratios 1
         std = self.prior_std()
+        # (value, std) of each uncertain parameter under its prior alone (closed forms, in
+        # parameter_estimates' units): what is published while no data bounds them
         self._prior_parameters = {
             n: ((0.0, float(std[i])) if n in ANGLE_PARAMETERS else lognormal_moments(
                 self._nominal[n], 0.0, float(std[i]) ** 2, -PARAMETER_LN_BOUND,
                 PARAMETER_LN_BOUND)) for n, i in self.parameter_index.items()}
-        """(value, std) of each uncertain parameter under its prior alone (closed forms, in
-        ``parameter_estimates``'s units): what is published while no data bounds them."""
         self.counters = FilterCounters()
         self.process_noise = ProcessNoise(tu, dim_x, self.parameter_index, self._consider)
         self.reset()
@@ -156,17 +157,17 @@ class VirtualSensor(FilterLifecycle):
     @classmethod
     def from_params(cls, params: SystemParams, input_torque_Nm: float, load_torque_Nm: float,
                     *, model: Model | None = None, tuning: EstimatorTuning | None = None,
-                    sample_period_s: float = 1e-4) -> VirtualSensor:
+                    sample_period_s: float = 1e-4, antialias: tuple[float, int] | None = None
+                    ) -> VirtualSensor:
         """Start at the static equilibrium under the first torques, with the prior clearance
-        and the nominal parameters of ``params``; ``tuning`` defaults to EstimatorTuning()."""
+        and the nominal parameters of ``params``; ``tuning`` defaults to EstimatorTuning();
+        ``antialias``: the accelerometers' anti-alias Butterworth (Hz, order), if any."""
         tuning = EstimatorTuning() if tuning is None else tuning
         model = build_model(params) if model is None else model
-        y0 = static_equilibrium(model, input_torque_Nm, load_torque_Nm,
-                                tuning.clearance_prior_m)
-        return cls(model, y0, tuning, sample_period_s=sample_period_s)
+        y0 = static_equilibrium(model, input_torque_Nm, load_torque_Nm, tuning.clearance_prior_m)
+        return cls(model, y0, tuning, sample_period_s=sample_period_s, antialias=antialias)
 
-    def prior_std(self) -> np.ndarray:
-        """Prior std of every state (scaled coordinates, then the logarithms)."""
+    def prior_std(self) -> np.ndarray:  # of every state (scaled coordinates, the logarithms)
         return prior_std(self.tuning, self.dim_x, self.parameter_index)
 
     def initial_covariance(self) -> np.ndarray:
@@ -184,12 +185,13 @@ class VirtualSensor(FilterLifecycle):
 
     def _fx(self, sigmas: np.ndarray, dt: float, segs: np.ndarray) -> np.ndarray:
         """All sigma points across ``segs`` in one compiled call; keeps every point's
-        accelerations at every sample for the update (``_pred_acc``)."""
+        accelerations at every sample for the update (``_pred_acc``), through the
+        acquisition's low-pass if known (from the samples' moments too: ``twin.antialias``)."""
         m, tu = self.model, self.tuning
         ys = np.ascontiguousarray(sigmas[:, :N_STATE] * self.scale)
         mean = self.ukf.x[None, :]
         self._y_ref = np.ascontiguousarray(mean[0, :N_STATE] * self.scale)
-        self._pred_acc = acc = np.empty((ys.shape[0], segs.shape[0], 4))
+        acc = np.empty((ys.shape[0], segs.shape[0], 4 if self.antialias is None else 12))
         step, shift = self.steps.step_s, np.zeros(N_STATE)
         applied = propagate_points(  # the reference from the prior mean, close to every point
             ys, self.constants_of(sigmas), self.clearances_of(sigmas[:, I_THETA]), segs,
@@ -203,6 +205,9 @@ class VirtualSensor(FilterLifecycle):
             self._rattle_left -= 1
         self.counters.fine_step_cycles += step < tu.sigma_max_step_s
         self.steps.observe(shift, applied)  # and the step of the next (twin.step_control)
+        if self.antialias is not None:
+            acc = self.antialias.apply(acc, self.ukf.Wm)
+        self._pred_acc = acc
         apply_sensor_states(acc, sigmas, self.parameter_index, PARAMETER_LN_BOUND)
         out = sigmas.copy()
         out[:, :N_STATE] = ys / self.scale
@@ -210,7 +215,7 @@ class VirtualSensor(FilterLifecycle):
         return out
 
     def _outputs(self, sigmas: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Accelerations (N, 4) and derived outputs (N, N_AUX) at the end of ``seg``."""
+        """Accelerations (N, 4), derived outputs (N, N_AUX) at the end of ``seg``."""
         n = sigmas.shape[0]
         ys = np.ascontiguousarray(sigmas[:, :N_STATE] * self.scale)
         acc, aux = np.empty((n, 4)), np.empty((n, N_AUX))
@@ -365,16 +370,15 @@ class VirtualSensor(FilterLifecycle):
         return Health.DEGRADED if h is Health.OK and (self._held or self.mismatch.settling) else h
 
     @property
-    def _held(self) -> bool:
-        """Whether the published bands are what no data bounds (see RATTLE_HOLD_S and
-        ``estimator_health.MISMATCH_WINDOW_S``)."""
+    def _held(self) -> bool:  # the bands are what no data bounds (RATTLE_HOLD_S, MismatchWindow)
         return bool(self._rattle_left) or self.mismatch.lost
 
     def _evidence(self, of_updates: Health | None = None) -> Health:
-        """What the filter's innovations, steps, parameters and slow states' drift say of it
-        now (``of_updates``: ``_evidence_of_updates()`` if already known)."""
-        return (Health.RECOVERING if self._drifting else
-                self._evidence_of_updates() if of_updates is None else of_updates)
+        """What the innovations, steps, parameters and slow states' drift say of the filter
+        now (``of_updates``: ``_evidence_of_updates()`` if known)."""
+        if self._drifting:
+            return Health.RECOVERING
+        return self._evidence_of_updates() if of_updates is None else of_updates
 
     def _evidence_of_updates(self) -> Health:
         """``_evidence`` but for the drift test."""
@@ -390,8 +394,7 @@ class VirtualSensor(FilterLifecycle):
         return Health.DEGRADED if drift.any() else Health.OK
 
     @property
-    def noise_std_m_per_s2(self) -> np.ndarray:
-        """The estimated sensor noise std per channel (a_xp, a_yp, a_xg, a_yg)."""
+    def noise_std_m_per_s2(self) -> np.ndarray:  # per channel (a_xp, a_yp, a_xg, a_yg)
         return np.sqrt(self.noise_var)
 
     def parameter_estimates(self, points: np.ndarray | None = None
@@ -438,8 +441,7 @@ class VirtualSensor(FilterLifecycle):
         return mean[:N_AUX]
 
     @property
-    def state(self) -> np.ndarray:
-        """Mean model state, SI."""
+    def state(self) -> np.ndarray:  # the mean model state, SI
         return self.ukf.x[:N_STATE] * self.scale
 
     @property
@@ -451,9 +453,7 @@ class VirtualSensor(FilterLifecycle):
     def process(self, segs: np.ndarray, t_ns: np.ndarray, accel: np.ndarray) -> TrackerOutput:
         segs = np.ascontiguousarray(segs, dtype=np.float64)
         accel = np.asarray(accel, dtype=np.float64)
-        n = segs.shape[0]
-        out = TrackerOutput()
-        self.cycle_estimates = []
+        n, out, self.cycle_estimates = segs.shape[0], TrackerOutput(), []
         if self._cold and n > 0:
             self._presettle(segs[0])
             self._cold = False

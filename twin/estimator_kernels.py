@@ -53,7 +53,10 @@ def across_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.n
                     comp_g: np.ndarray, clearance: float, max_step: float, out: np.ndarray,
                     mode: int) -> None:
     """Advance ``y`` across ``segs``; the accelerations at each segment's end go to ``out``
-    (k, 4): set (``mode`` 0), set negated (1) or added (2).
+    (k, 4): set (``mode`` 0), set negated (1) or added (2). With ``out`` (k, 12), columns 4-7
+    and 8-11 also receive each segment's two moments of the four accelerations, exact from
+    the states at its ends (``twin.antialias``): the velocity's change, and the segment's
+    length times the end velocity less the position's change.
 
     Where the inputs join continuously, the right-hand side at a segment's end, computed for
     its accelerations, is also the first stage of the next segment's first step: one
@@ -61,18 +64,28 @@ def across_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.n
     dy = np.empty(N_STATE)
     aux = np.empty(N_AUX)
     work = np.empty((WORK_ROWS, N_STATE))
+    moments = out.shape[1] > 4
+    start = np.empty(N_STATE)
+    value = np.empty(12)
     for i in range(segs.shape[0]):
+        if moments:
+            start[:] = y
         joined = i > 0 and inputs_join(segs[i - 1], segs[i])
         advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux,
                            joined, work)
         _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
         for c in range(4):
+            value[c] = dy[5 + c]
+            if moments:
+                value[4 + c] = y[5 + c] - start[5 + c]
+                value[8 + c] = segs[i, SEG_H] * y[5 + c] - (y[c] - start[c])
+        for c in range(out.shape[1]):
             if mode == 0:
-                out[i, c] = dy[5 + c]
+                out[i, c] = value[c]
             elif mode == 1:
-                out[i, c] = -dy[5 + c]
+                out[i, c] = -value[c]
             else:
-                out[i, c] += dy[5 + c]
+                out[i, c] += value[c]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -104,7 +117,7 @@ def apply_correction(ys: np.ndarray, acc: np.ndarray, d_acc: np.ndarray,
     """Every point shifted by the reference's fine-minus-coarse differences."""
     for n in range(ys.shape[0]):
         for i in range(acc.shape[1]):
-            for c in range(4):
+            for c in range(acc.shape[2]):
                 acc[n, i, c] += d_acc[i, c]
         for j in range(N_STATE):
             ys[n, j] += d_end[j]
@@ -125,7 +138,7 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
     common discretisation error is that of the fine step. ``y_ref`` ends on the fine
     trajectory.
     """
-    d_acc = np.zeros((segs.shape[0], 4))
+    d_acc = np.zeros((segs.shape[0], acc.shape[2]))
     d_end = np.zeros(N_STATE)
     advance_points(ys, Ps, clearances, segs, comp_p, comp_g, max_step, acc, 0, ys.shape[0])
     if ref_step > 0.0:

@@ -57,6 +57,8 @@ class FilterLifecycle:
         self.ukf.x, self.ukf.P = x, self.initial_covariance()
         self.ukf.x_prior, self.ukf.P_prior = x.copy(), self.ukf.P.copy()
         self._y_ref, tu = y.copy(), self.tuning
+        if self.antialias is not None:  # a filter at rest again, on the next first sample
+            self.antialias.reset()
         self.monitor = NisMonitor(tu.nis_window_updates)
         self.whiteness = ResidualWhiteness(tu.nis_window_updates)
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)

@@ -219,7 +219,7 @@ def propagate_points(ys: np.ndarray, Ps: np.ndarray, clearances: np.ndarray, seg
             ref_step, acc)
     with_ref = ref_step > 0.0
     n_threads = min(_settings["threads"], max(1, ys.shape[0] // MIN_POINTS_PER_THREAD))
-    d_acc = np.zeros((segs.shape[0], 4))
+    d_acc = np.zeros((segs.shape[0], acc.shape[2]))  # 4, or 12 with the moments
     d_end = np.zeros(N_STATE)
     if n_threads <= 1 or _settings["scheme"] == "prange":
         if with_ref:
