@@ -48,44 +48,64 @@ def _accelerations(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nda
     rhs(seg[SEG_H], y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, dy, aux)
 
 
+@njit(cache=True, error_model="numpy")  # apart: the default path's loop stays as it was
+def across_segments_moments(y: np.ndarray, segs: np.ndarray, P: np.ndarray,
+                            comp_p: np.ndarray, comp_g: np.ndarray, clearance: float,
+                            max_step: float, out: np.ndarray, mode: int) -> None:
+    """``across_segments`` into ``out`` (k, 12): columns 4-7 and 8-11 also receive each
+    segment's two moments of the four accelerations, exact from the states at its ends
+    (``twin.antialias``): the velocity's change, and the segment's length times the end
+    velocity less the position's change."""
+    dy = np.empty(N_STATE)
+    aux = np.empty(N_AUX)
+    work = np.empty((WORK_ROWS, N_STATE))
+    start = np.empty(N_STATE)
+    sign = -1.0 if mode == 1 else 1.0
+    for i in range(segs.shape[0]):
+        start[:] = y
+        joined = i > 0 and inputs_join(segs[i - 1], segs[i])
+        advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux,
+                           joined, work)
+        _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
+        h = segs[i, SEG_H]
+        for c in range(4):
+            vals = (dy[5 + c], y[5 + c] - start[5 + c], h * y[5 + c] - (y[c] - start[c]))
+            for k in range(3):
+                if mode == 2:
+                    out[i, 4 * k + c] += vals[k]
+                else:
+                    out[i, 4 * k + c] = sign * vals[k]
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def across_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.ndarray,
                     comp_g: np.ndarray, clearance: float, max_step: float, out: np.ndarray,
                     mode: int) -> None:
     """Advance ``y`` across ``segs``; the accelerations at each segment's end go to ``out``
-    (k, 4): set (``mode`` 0), set negated (1) or added (2). With ``out`` (k, 12), columns 4-7
-    and 8-11 also receive each segment's two moments of the four accelerations, exact from
-    the states at its ends (``twin.antialias``): the velocity's change, and the segment's
-    length times the end velocity less the position's change.
+    (k, 4): set (``mode`` 0), set negated (1) or added (2). ``out`` (k, 12): see
+    ``across_segments_moments``.
 
     Where the inputs join continuously, the right-hand side at a segment's end, computed for
     its accelerations, is also the first stage of the next segment's first step: one
     evaluation of five per sample saved, with the same numbers up to rounding."""
+    if out.shape[1] > 4:
+        across_segments_moments(y, segs, P, comp_p, comp_g, clearance, max_step, out, mode)
+        return
     dy = np.empty(N_STATE)
     aux = np.empty(N_AUX)
     work = np.empty((WORK_ROWS, N_STATE))
-    moments = out.shape[1] > 4
-    start = np.empty(N_STATE)
-    value = np.empty(12)
     for i in range(segs.shape[0]):
-        if moments:
-            start[:] = y
         joined = i > 0 and inputs_join(segs[i - 1], segs[i])
         advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux,
                            joined, work)
         _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
         for c in range(4):
-            value[c] = dy[5 + c]
-            if moments:
-                value[4 + c] = y[5 + c] - start[5 + c]
-                value[8 + c] = segs[i, SEG_H] * y[5 + c] - (y[c] - start[c])
-        for c in range(out.shape[1]):
             if mode == 0:
-                out[i, c] = value[c]
+                out[i, c] = dy[5 + c]
             elif mode == 1:
-                out[i, c] = -value[c]
+                out[i, c] = -dy[5 + c]
             else:
-                out[i, c] += value[c]
+                out[i, c] += dy[5 + c]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
