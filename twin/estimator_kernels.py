@@ -48,7 +48,32 @@ def _accelerations(y: np.ndarray, seg: np.ndarray, P: np.ndarray, comp_p: np.nda
     rhs(seg[SEG_H], y, seg, P, comp_p, comp_g, clearance, 0, -1, True, AUTO_FLANK, dy, aux)
 
 
-@njit(cache=True, error_model="numpy")  # apart: the default path's loop stays as it was
+@njit(cache=True, inline="always", error_model="numpy")
+def _to_segment_end(y: np.ndarray, segs: np.ndarray, i: int, P: np.ndarray,
+                    comp_p: np.ndarray, comp_g: np.ndarray, clearance: float, max_step: float,
+                    dy: np.ndarray, aux: np.ndarray, work: np.ndarray) -> None:
+    """``y`` across segment ``i``; ``dy`` then holds the right-hand side at its end (dy[5:9]
+    the four gear-centre accelerations). Where the inputs join continuously, that right-hand
+    side, computed for the accelerations, is also the first stage of the next segment's first
+    step: one evaluation of five per sample saved, with the same numbers up to rounding."""
+    joined = i > 0 and inputs_join(segs[i - 1], segs[i])
+    advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux, joined,
+                       work)
+    _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _put(out: np.ndarray, i: int, c: int, value: float, mode: int) -> None:
+    """``out[i, c]`` set to ``value`` (``mode`` 0), to its negative (1), or added to (2)."""
+    if mode == 0:
+        out[i, c] = value
+    elif mode == 1:
+        out[i, c] = -value
+    else:
+        out[i, c] += value
+
+
+@njit(cache=True, error_model="numpy")  # a loop of its own: the default one stays as lean
 def across_segments_moments(y: np.ndarray, segs: np.ndarray, P: np.ndarray,
                             comp_p: np.ndarray, comp_g: np.ndarray, clearance: float,
                             max_step: float, out: np.ndarray, mode: int) -> None:
@@ -56,25 +81,16 @@ def across_segments_moments(y: np.ndarray, segs: np.ndarray, P: np.ndarray,
     segment's two moments of the four accelerations, exact from the states at its ends
     (``twin.antialias``): the velocity's change, and the segment's length times the end
     velocity less the position's change."""
-    dy = np.empty(N_STATE)
-    aux = np.empty(N_AUX)
+    dy, aux, start = np.empty(N_STATE), np.empty(N_AUX), np.empty(N_STATE)
     work = np.empty((WORK_ROWS, N_STATE))
-    start = np.empty(N_STATE)
-    sign = -1.0 if mode == 1 else 1.0
     for i in range(segs.shape[0]):
         start[:] = y
-        joined = i > 0 and inputs_join(segs[i - 1], segs[i])
-        advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux,
-                           joined, work)
-        _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
+        _to_segment_end(y, segs, i, P, comp_p, comp_g, clearance, max_step, dy, aux, work)
         h = segs[i, SEG_H]
         for c in range(4):
-            vals = (dy[5 + c], y[5 + c] - start[5 + c], h * y[5 + c] - (y[c] - start[c]))
-            for k in range(3):
-                if mode == 2:
-                    out[i, 4 * k + c] += vals[k]
-                else:
-                    out[i, 4 * k + c] = sign * vals[k]
+            _put(out, i, c, dy[5 + c], mode)
+            _put(out, i, 4 + c, y[5 + c] - start[5 + c], mode)
+            _put(out, i, 8 + c, h * y[5 + c] - (y[c] - start[c]), mode)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -82,30 +98,16 @@ def across_segments(y: np.ndarray, segs: np.ndarray, P: np.ndarray, comp_p: np.n
                     comp_g: np.ndarray, clearance: float, max_step: float, out: np.ndarray,
                     mode: int) -> None:
     """Advance ``y`` across ``segs``; the accelerations at each segment's end go to ``out``
-    (k, 4): set (``mode`` 0), set negated (1) or added (2). ``out`` (k, 12): see
-    ``across_segments_moments``.
-
-    Where the inputs join continuously, the right-hand side at a segment's end, computed for
-    its accelerations, is also the first stage of the next segment's first step: one
-    evaluation of five per sample saved, with the same numbers up to rounding."""
+    (k, 4) (``_put``'s ``mode``); ``out`` (k, 12): see ``across_segments_moments``."""
     if out.shape[1] > 4:
         across_segments_moments(y, segs, P, comp_p, comp_g, clearance, max_step, out, mode)
         return
-    dy = np.empty(N_STATE)
-    aux = np.empty(N_AUX)
+    dy, aux = np.empty(N_STATE), np.empty(N_AUX)
     work = np.empty((WORK_ROWS, N_STATE))
     for i in range(segs.shape[0]):
-        joined = i > 0 and inputs_join(segs[i - 1], segs[i])
-        advance_segment_in(y, segs[i], P, comp_p, comp_g, clearance, max_step, dy, aux,
-                           joined, work)
-        _accelerations(y, segs[i], P, comp_p, comp_g, clearance, dy, aux)
+        _to_segment_end(y, segs, i, P, comp_p, comp_g, clearance, max_step, dy, aux, work)
         for c in range(4):
-            if mode == 0:
-                out[i, c] = dy[5 + c]
-            elif mode == 1:
-                out[i, c] = -dy[5 + c]
-            else:
-                out[i, c] += dy[5 + c]
+            _put(out, i, c, dy[5 + c], mode)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

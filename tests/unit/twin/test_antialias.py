@@ -6,40 +6,26 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_estimator import plant_stream  # the same plant stream as the estimator's tests
 
 from twin.antialias import AntiAliasFilter, moment_filter_taps
-from twin.drives import Drive
 from twin.estimator import VirtualSensor
 from twin.estimator_kernels import propagate_points
 from twin.model import N_STATE, SEG_H, build_model
 from twin.params import song2025
-from twin.plant import Plant
 from twin.sensors import SensorModel
-from twin.signals import AccelBlock, TruthState
-from twin.simulation import segment_table, static_equilibrium
+from twin.simulation import static_equilibrium
 
 DT = 1e-4
 
 
 def _plant(rpm: float, duration_s: float, sensor: SensorModel | None, noise: float = 0.1,
-           clearance_m: float = 17e-6, states: list | None = None):
-    p = song2025().replace(**{"bearing.clearance_m": clearance_m})
-    drive = Drive.from_params(p, speed_rpm=rpm)
+           states: list | None = None):
+    """The plant's stream (``test_estimator.plant_stream``) at 17 um; ``states`` receives its
+    states at the sample instants."""
     observer = None if states is None else (lambda t, s, a, ph: states.append(s.copy()))
-    plant = Plant(p, drive, seed=4, settle_s=0.1, sensor_model=sensor,
-                  accel_noise_rms_m_per_s2=noise, observer=observer)
-    t_ns, acc, truth = [], [], {}
-    for s in plant.samples(duration_s):
-        if isinstance(s, AccelBlock):
-            t_ns.append(s.times_ns())
-            acc.append(s.samples)
-        elif isinstance(s, TruthState):
-            truth[s.t_ns] = s
-    t_ns, acc = np.concatenate(t_ns), np.concatenate(acc)
-    _, phi0 = segment_table(drive, -0.1, int(round(0.1 / DT)), DT, 0.0)
-    segs, _ = segment_table(drive, 0.0, t_ns.size, DT, phi0)
-    t_in, t_load = drive.torques_Nm(np.array([0.0]), np.array([phi0]))
-    return segs, t_ns, acc, truth, (float(t_in[0]), float(t_load[0]))
+    return plant_stream(17e-6, rpm, duration_s, seed=4, noise_m_per_s2=noise, sensor=sensor,
+                        settle_s=0.1, observer=observer)
 
 
 def test_the_kernels_moments_are_the_states_changes():

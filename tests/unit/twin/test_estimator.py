@@ -40,17 +40,17 @@ def model():
 
 def plant_stream(clearance_m: float, rpm: float, duration_s: float, seed: int = 2,
                  noise_m_per_s2: float = 0.1, sensor: SensorModel | None = None,
-                 settle_s: float = SETTLE_S, **changes):
+                 settle_s: float = SETTLE_S, observer=None, **changes):
     """Segments, sample times, accelerations and truth of the plant, as the loop would give;
     ``changes``: the plant's parameters that differ from the twin's (dotted names, __ for .);
     ``sensor``: the plant's accelerometer faults; ``settle_s``: the plant's run before the
-    data starts.
+    data starts; ``observer``: the plant's (``twin.plant.Plant``).
     """
     p = song2025().replace(**{"bearing.clearance_m": clearance_m},
                            **{k.replace("__", "."): v for k, v in changes.items()})
     drive = Drive.from_params(p, speed_rpm=rpm)
     plant = Plant(p, drive, seed=seed, settle_s=settle_s, sensor_model=sensor,
-                  accel_noise_rms_m_per_s2=noise_m_per_s2)
+                  accel_noise_rms_m_per_s2=noise_m_per_s2, observer=observer)
     _, phi0 = segment_table(drive, -settle_s, int(round(settle_s / DT)), DT, 0.0)
     t_ns, acc, truth = [], [], {}
     for s in plant.samples(duration_s):
