@@ -171,19 +171,23 @@ class FilterLifecycle:
         yet it was 2 sigma off 22 % of the time). The estimates themselves are unchanged."""
         return math.sqrt(self._drift_ratio) if self._drift_ratio > 1.0 else 1.0
 
-    def _advance_alone(self, x: np.ndarray, segs: np.ndarray) -> None:
-        """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at the
-        fine step, with its own clearance and parameters."""
+    def _advance_alone(self, x: np.ndarray, segs: np.ndarray, step_s: float | None = None
+                       ) -> None:
+        """The filter state ``x`` (its coordinates, in place) open loop across ``segs`` at
+        ``step_s`` (None: the fine step), with its own clearance and parameters."""
         tu, m = self.tuning, self.model
+        step = step_s or tu.reference_max_step_s or tu.sigma_max_step_s
         ys = np.ascontiguousarray(x[None, :N_STATE] * self.scale)
         propagate_points(ys, self.constants_of(x[None, :]), self.clearances_of(x[None, I_THETA]),
-                         segs, m.comp_p, m.comp_g, tu.reference_max_step_s or tu.sigma_max_step_s,
-                         ys[0].copy(), m.P, 0.0, 0.0, np.empty((1, segs.shape[0], 4)))
+                         segs, m.comp_p, m.comp_g, step, ys[0].copy(), m.P, 0.0, 0.0,
+                         np.empty((1, segs.shape[0], 4)))
         x[:N_STATE] = ys[0] / self.scale
 
     def _presettle(self, seg: np.ndarray) -> None:
         """Run the start state open loop under ``seg``'s initial inputs, ending at its angle."""
-        self._advance_alone(self.ukf.x, settling_segments(seg, self.tuning.presettle_s))
+        tu = self.tuning
+        self._advance_alone(self.ukf.x, settling_segments(seg, tu.presettle_s),
+                            tu.sigma_max_step_s)
 
     # -- the sigma points of each phase ----------------------------------------------------
 

@@ -252,7 +252,9 @@ class EstimatorTuning:
     the mesh excitation grows with the square of the speed, and at 6000 rpm the teeth
     separate most of the time and the vibration does not repeat."""
     presettle_s: float = 0.3
-    """Open-loop run of the start state under the first block's inputs; 0 disables it."""
+    """Open-loop run of the start state under the first block's inputs, on the points' step
+    (``sigma_max_step_s``; the fine one took 6x as long for a start 0.3 um away at 3500 rpm,
+    against the prior's 20 um, 0.6 at 4500); 0 disables it."""
     initial_position_std_m: float = 2e-5
     initial_velocity_std_m_per_s: float = 0.01
     max_position_std_m: float = 50e-6
