@@ -108,10 +108,13 @@ class FilterLifecycle:
         self.noise_var, self._cap_noise = noise_var, bool(np.all(noise_var <= cap * cap))
 
     def _recover(self) -> None:
-        """Distrust the estimate: re-inflate P, the parameters' variances capped at priors."""
+        """Distrust the estimate: re-inflate P, the parameters' variances capped at priors
+        and the coordinates' at the largest mean allowed (``state_bound``): no std wider
+        than the gearbox."""
         tu, ukf = self.tuning, self.ukf
         ukf.P = reinflated(ukf.P, tu.recovery_inflation, I_THETA,
-                           self.prior_std()[I_THETA:] ** 2)
+                           self.prior_std()[I_THETA:] ** 2,
+                           (self._state_bound / self.scale) ** 2)
         self._recovering_left, self._rejected_in_a_row = tu.recovery_updates, 0
         self.monitor.clear()
         self.drift.clear()

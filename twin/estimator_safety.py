@@ -93,14 +93,22 @@ def clip_parameters(x: np.ndarray, states: list[int], prior_std: np.ndarray,
 
 
 def reinflated(p: np.ndarray, factor: float, first_capped: int,
-               prior_var: np.ndarray) -> np.ndarray:
+               prior_var: np.ndarray, coordinate_var_cap: np.ndarray | None = None
+               ) -> np.ndarray:
     """``p`` with every variance times ``factor``, correlations kept; from index
     ``first_capped`` on (the logarithms) capped at the larger of ``prior_var`` and the
-    current variance."""
+    current variance; before it (the coordinates) at ``coordinate_var_cap`` if given.
+
+    Without the coordinates' cap, recoveries back to back (a numerical failure restores the
+    re-inflated P, which the next recovery inflates again) compounded: in tooth rattle at
+    6000 rpm the positions' std went 0.05, 0.5, 5, 50 mm in three cycles, and the centre
+    distance published from points drawn there read 224.7 +- 87 mm."""
     var = np.diag(p).copy()
     new = var * factor
     new[first_capped:] = np.minimum(new[first_capped:],
                                     np.maximum(prior_var, var[first_capped:]))
+    if coordinate_var_cap is not None:
+        new[:first_capped] = np.minimum(new[:first_capped], coordinate_var_cap)
     return with_variances(p, new)
 
 

@@ -62,6 +62,18 @@ def test_reinflation_scales_variances_and_keeps_correlations():
     np.testing.assert_allclose(corr, p / np.sqrt(np.outer(np.diag(p), np.diag(p))))
 
 
+def test_reinflation_caps_the_coordinates_so_recoveries_do_not_compound():
+    p = np.array([[4.0, 1.0, 0.2], [1.0, 1.0, 0.1], [0.2, 0.1, 0.04]])
+    cap = np.array([900.0, 900.0])
+    out = p
+    for _ in range(3):  # back to back: each on the last one's P
+        out = reinflated(out, 100.0, 2, prior_var=np.array([1.0]), coordinate_var_cap=cap)
+    np.testing.assert_allclose(np.diag(out)[:2], cap)  # 4 -> 400 -> 900, 1 -> 100 -> 900
+    assert out[2, 2] == pytest.approx(1.0)
+    corr = out / np.sqrt(np.outer(np.diag(out), np.diag(out)))
+    np.testing.assert_allclose(corr, p / np.sqrt(np.outer(np.diag(p), np.diag(p))))
+
+
 def test_unusable_samples_are_marked_per_sample_and_channel():
     block = np.ones((5, 4)) + np.arange(20).reshape(5, 4) * 0.01
     block[1, 0] = np.nan
