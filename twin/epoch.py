@@ -6,6 +6,7 @@ this record and starts a fresh one (:meth:`twin.loop.TwinLoop` ``_restart``).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 
@@ -98,6 +99,27 @@ class Epoch:
                                  ("drive/torque", self.inputs.torque))
                  if st.last_t is None or st.last_t < t_last]
         return all(now - seen_wall.get(k, -math.inf) >= hold_timeout_s for k in owing)
+
+    def partners(self, want_samples: int, now: float, seen_wall: dict[str, float],
+                 hold_timeout_s: float, final: bool) -> int | None:
+        """How many pending blocks after the oldest go into one tracker call with it, for a
+        tracker that wants ``want_samples`` at once: the next blocks while they are ready and
+        follow without a hole at the same rate. None: wait for the next block (not yet
+        here, nor the accelerometer stream silent for ``hold_timeout_s``, nor ``final``)."""
+        prev = self.pending[0][0]
+        n, extra = prev.n_samples, 0
+        for block, _arrived in itertools.islice(self.pending, 1, None):
+            if n >= want_samples:
+                return extra
+            period_ns = 1e9 / prev.rate_hz
+            if (block.rate_hz != prev.rate_hz
+                    or not 0.5 * period_ns < block.t0_ns - prev.t_last_ns < 1.5 * period_ns):
+                return extra
+            if not (final or self.ready(block, now, seen_wall, hold_timeout_s)):
+                return None
+            n, extra, prev = n + block.n_samples, extra + 1, block
+        silent = now - self.pending[-1][1] >= hold_timeout_s
+        return extra if n >= want_samples or final or silent else None
 
     def block_rows(self, block: AccelBlock, max_gap_s: float
                    ) -> tuple[np.ndarray, np.ndarray, int, str]:

@@ -9,7 +9,8 @@ Logarithms keep every sigma point's value positive and make a random walk relati
 ``consider`` parameters are never updated (Schmidt): their prior uncertainty widens the
 clearance's instead of biasing it. The rigid rotation is prescribed by the speed stream.
 
-Cycle: about every ``update_every_samples`` samples one predict crosses them all (every
+Cycle: about every ``update_every_samples`` samples (``long_cycle_samples`` once settled above
+``long_cycle_min_rpm``: ``samples_wanted``) one predict crosses them all (every
 sigma point in one compiled call, ``parallel_kernels.propagate_points``, process noise added
 before). The update uses *every* sample of the cycle, the stacked whitened measurement
 projected on the span of the points' predicted samples (``estimator_update.project_on_span``:
@@ -334,10 +335,6 @@ class VirtualSensor(FilterLifecycle):
             # persistently far off although updates pass the gate: divergence
             self._recover()
 
-    @property
-    def _starting(self) -> bool:
-        return self._count * self.sample_period_s < self.tuning.startup_s
-
     def _consider_step(self) -> None:
         if self._consider:
             ukf = self.ukf
@@ -457,10 +454,11 @@ class VirtualSensor(FilterLifecycle):
         if self._cold and n > 0:
             self._presettle(segs[0])
             self._cold = False
-        bounds = cycle_bounds(n, self.tuning.update_every_samples)
+        bounds = cycle_bounds(n, self.samples_wanted)
         with blas_on_one_thread():
             for i, j in zip(bounds[:-1], bounds[1:], strict=True):
                 aux = self._cycle(segs[i:j], accel[i:j], int(t_ns[j - 1]))
+                self._speed_rad_s = float(segs[j - 1, SEG_W0])
                 self._count += j - i
                 self._cycles += 1
                 out.states.append(twin_state_from(t_ns[j - 1], aux, self.state,

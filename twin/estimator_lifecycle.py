@@ -70,6 +70,7 @@ class FilterLifecycle:
         self.streak = RecoveryStreak(2 * tu.recovery_updates)
         self.settling = ClearanceSettling(tu.restart_settle_s, tu.nis_window_updates)
         self._count = self._cycles = self._rattle_left = 0
+        self._speed_rad_s = 0.0  # the last cycle's (samples_wanted)
         self.mismatch = MismatchWindow(round(
             MISMATCH_WINDOW_S / (tu.update_every_samples * self.sample_period_s)))
         self.steps = SigmaStepControl(  # fine while starting; needs the reference's shift
@@ -205,6 +206,22 @@ class FilterLifecycle:
     @property
     def points_kind(self) -> str:
         return next(k for k, f in self._filters.items() if f is self.ukf)
+
+    @property
+    def _starting(self) -> bool:
+        return self._count * self.sample_period_s < self.tuning.startup_s
+
+    @property
+    def samples_wanted(self) -> int:
+        """Samples the next cycle takes (``EstimatorTuning.long_cycle_samples`` once settled
+        on the narrow points above ``long_cycle_min_rpm``, else ``update_every_samples``):
+        the loop hands over that many at once when they are ready."""
+        tu = self.tuning
+        settled = not (self._cold or self._starting or self._recovering_left or self._drifting
+                       or self._rattle_left or self.streak.count or self.settling.active)
+        fast = abs(self._speed_rad_s) * 30.0 / math.pi >= tu.long_cycle_min_rpm
+        narrow = self.points_kind == tu.sigma_points
+        return tu.long_cycle_samples if settled and fast and narrow else tu.update_every_samples
 
     def _points_for_cycle(self) -> str:
         """The start-up's points, then the clearance posterior's (``EstimatorTuning.

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .estimator_sensor import ANGLE_PARAMETERS
-from .params import ParameterError, _check
 
 PARAMETER_ROLES = ("estimate", "consider", "fixed")
 UNCERTAIN_PARAMETERS = ("hertz_constant", "support_stiffness", "mesh_damping", "ste_amplitude",
@@ -103,6 +102,17 @@ class EstimatorTuning:
     ``twin.estimator``). One cycle per 100-sample block: 40 took 1.5x as long end to end for
     the same accuracy. (Before
     ``alternate_simplex``, 100 biased the clearance by 0.5 um with a 1.0 m/s^2 sensor.)"""
+    long_cycle_samples: int = 200
+    """Samples per cycle once the filter has settled on its narrow points (not starting,
+    recovering, drifting or in rattle) above ``long_cycle_min_rpm``: the loop then hands it
+    two 100-sample blocks at once (``TwinLoop``, ``samples_wanted``), which halves the
+    per-cycle work (update, outputs, the loop's Python) against the data; the points'
+    propagation, the most of it, costs the same per sample. ``update_every_samples``: never."""
+    long_cycle_min_rpm: float = 2500.0
+    """Below this speed the cycles stay short: on 20 ms cycles at 300 rpm with K_b x1.2 the
+    filter read ``ok`` while more than 2 sigma off 62-78 % of the time (0 % on 10 ms cycles),
+    where the weak mesh excitation leaves the clearance and K_b on a curved ridge that one
+    update of twice the samples linearises worse."""
     sigma_max_step_s: float = 100e-6
     """RK4 step of the sigma points (one per 10 kHz sample, plus the contact cuts). Their
     common discretisation error is removed by the reference (``reference_max_step_s``); what
@@ -380,71 +390,9 @@ class EstimatorTuning:
         return self.wide_sigma_points if clearance_ln_std > limit else self.sigma_points
 
     def __post_init__(self) -> None:
-        for name in ("sigma_points", "startup_sigma_points", "wide_sigma_points"):
-            if getattr(self, name) not in ("simplex", "merwe"):
-                raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
-                                     "allowed simplex, merwe")
-        for name in UNCERTAIN_PARAMETERS:
-            if getattr(self, name) not in PARAMETER_ROLES:
-                raise ParameterError(f"{name} = {getattr(self, name)!r} is out of range: "
-                                     f"allowed {', '.join(PARAMETER_ROLES)}")
-            _check(self.prior_std_field(name), self.prior_std_of(name), 0.0)
-            _check(f"{name}_walk_per_sqrt_s", getattr(self, f"{name}_walk_per_sqrt_s"), 0.0,
-                   lo_open=False)
-        for name in ("update_every_samples", "nis_window_updates", "max_rejections",
-                     "recovery_updates"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
-        v = self.restart_after_recoveries
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ParameterError(f"restart_after_recoveries must be an integer >= 0, got {v!r}")
-        _check("wide_clearance_ln_std", self.wide_clearance_ln_std, 0.0, 1.0, lo_open=False)
-        _check("narrow_clearance_ln_std", self.narrow_clearance_ln_std, 0.0,
-               self.wide_clearance_ln_std or 1.0, lo_open=False, hi_open=False)
-        _check("merwe_alpha", self.merwe_alpha, 0.0, 1.0, hi_open=False)
-        _check("merwe_beta", self.merwe_beta, 0.0, 10.0, lo_open=False)
-        _check("merwe_kappa", self.merwe_kappa, -10.0, 10.0)
-        _check("sigma_max_step_s", self.sigma_max_step_s, 1e-8, 1e-4, hi_open=False)
-        _check("accel_offset_prior_std_m_per_s2", self.accel_offset_prior_std_m_per_s2, 0.0,
-               1e4, False, False)
-        _check("accel_offset_walk_m_per_s2_per_sqrt_s",
-               self.accel_offset_walk_m_per_s2_per_sqrt_s, 0.0, 1e3, False, False)
-        _check("reference_max_step_s", self.reference_max_step_s, 0.0, 1e-4, False, False)
-        _check("sigma_refine_shift_m", self.sigma_refine_shift_m, 0.0, 1e-3, lo_open=False)
-        if not 1 <= self.sigma_refine_hold_cycles <= 100000:
-            raise ParameterError("sigma_refine_hold_cycles is out of range: allowed [1, 100000]")
-        _check("presettle_s", self.presettle_s, 0.0, 100.0, lo_open=False)
-        _check("restart_settle_s", self.restart_settle_s, 0.0, 100.0, lo_open=False)
-        _check("startup_s", self.startup_s, 0.0, 100.0, lo_open=False)
-        _check("slow_drift_ratio", self.slow_drift_ratio, 0.0, 1e6, False, False)
-        _check("noise_adapt_rate", self.noise_adapt_rate, 0.0, 1.0, False, False)
-        _check("startup_noise_std_cap", self.startup_noise_std_cap, 1.0, 1e6, False, False)
-        _check("process_speed_exponent", self.process_speed_exponent, 0.0, 4.0, False, False)
-        for name in ("position_scale_m", "velocity_scale_m_per_s", "clearance_prior_m",
-                     "clearance_prior_std_m", "clearance_walk_per_sqrt_s",
-                     "accel_noise_std_m_per_s2", "noise_floor_m_per_s2", "startup_noise_inflation",
-                     "clearance_model_std_m", "center_distance_model_std_m",
-                     "held_center_distance_std_m", "process_accel_std_m_per_s2",
-                     "process_reference_rpm",
-                     "initial_position_std_m", "initial_velocity_std_m_per_s",
-                     "max_position_std_m", "max_velocity_std_m_per_s",
-                     "nis_gate_ratio", "nis_degraded_ratio", "nis_recover_ratio",
-                     "residual_correlation_degraded",
-                     "recovery_gate_factor",
-                     "parameter_drift_sigmas", "recovery_inflation", "accel_limit_m_per_s2",
-                     "slow_drift_window_s", "slow_drift_min_s"):
-            _check(name, getattr(self, name), 0.0)
-        b = self.parameter_bound_sigmas
-        if b != 0.0 and not self.parameter_drift_sigmas < b < 1e3:
-            raise ParameterError(f"parameter_bound_sigmas = {b!r} is out of range: 0 (off) or "
-                                 f"above parameter_drift_sigmas ({self.parameter_drift_sigmas})")
-        for start in self.restart_starts:
-            if (not isinstance(start, tuple) or len(start) != 2
-                    or start[0] not in ("", *UNCERTAIN_PARAMETERS)
-                    or not -3.0 <= float(start[1]) <= 3.0):
-                raise ParameterError(f"restart_starts entry {start!r} is out of range: "
-                                     "(an uncertain parameter or '', sigmas within +/-3)")
+        from .estimator_tuning_checks import check_tuning  # it needs this module's names
+
+        check_tuning(self)
 
     def coordinate_bound(self, factor: float = 1.0) -> np.ndarray:
         """``factor`` times ``max_position_std_m`` for the five positions and

@@ -25,6 +25,11 @@ only once the source is drained (:meth:`TwinLoop.settle`). A clock that goes bac
 than ``max_time_jump_s`` on a stream, confirmed by the stream's next message, is a new epoch
 too (:mod:`twin.admission`).
 
+Long cycles. A tracker whose ``samples_wanted`` exceeds a block (the settled UKF above
+2500 rpm) gets the blocks that follow it without a hole, once ready, in one call
+(:meth:`twin.epoch.Epoch.partners`): the loop waits for the next block, but not once the
+accelerometers have been silent for ``hold_timeout_s`` or the data has ended.
+
 Gaps. After a hole of more than ``max_gap_s`` between blocks, or shed blocks, the tracker
 resumes (``Tracker.resume``, ``tracker_resumes``): the time not seen says nothing of the
 bearing, so the UKF keeps its clearance and parameters and starts its coordinates again.
@@ -42,6 +47,8 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from .admission import LOOP_REASONS, SeqCounter, entry_fault
 from .epoch import Epoch
@@ -288,23 +295,32 @@ class TwinLoop(CountersView):
                 continue
             if not (final or ep.ready(block, now, self._seen_wall, self.cfg.hold_timeout_s)):
                 break
-            if not ep.inputs.covered(block.t_last_ns):
-                self.counters.held_blocks += 1
+            want = getattr(self.tracker, "samples_wanted", 0)
+            extra = 0 if want <= block.n_samples else ep.partners(
+                want, now, self._seen_wall, self.cfg.hold_timeout_s, final)
+            if extra is None:
+                break  # the tracker's cycle is longer than this block: wait for the next
+            taken = [ep.pop() for _ in range(1 + extra)]
+            if held := sum(not ep.inputs.covered(b.t_last_ns) for b, _ in taken):
+                self.counters.held_blocks += held
                 self._once("held", "speed/torque did not cover a block (input silent, stream "
                            "stopped or end of data): holding the last values")
-            self._run_block(*ep.pop())
-            done += 1
+            self._run_block(taken)
+            done += len(taken)
             if not final and time.perf_counter() > t_stop:
                 break
         return done
 
-    def _run_block(self, block: AccelBlock, arrived: float) -> None:
+    def _run_block(self, taken: list[tuple[AccelBlock, float]]) -> None:
+        """One tracker call across ``taken``, blocks that follow each other (``partners``)."""
         w0 = time.perf_counter()
         if self.accel_correction is not None:
-            block = self.accel_correction.apply(block)
-            if not block.n_samples:  # all before data time 0 once re-stamped
+            taken = [(self.accel_correction.apply(b), a) for b, a in taken]
+            taken = [(b, a) for b, a in taken if b.n_samples]  # all before data time 0?
+            if not taken:
                 return
         ep = self.epoch
+        block = taken[0][0]
         hole_s = 0.0 if ep.t_int_ns is None else (block.t0_ns - ep.t_int_ns) * 1e-9
         times, rows, n_gap, restart = ep.block_rows(block, self.cfg.max_gap_s)
         if restart:
@@ -314,6 +330,12 @@ class TwinLoop(CountersView):
             if restart == "gap":
                 self._once("gap_reset", "a gap of more than %g s between blocks: tracker "
                            "resumed", self.cfg.max_gap_s)
+        t_int_ns = ep.t_int_ns
+        for more, _ in taken[1:]:  # no hole between them, so no restart
+            ep.t_int_ns = int(times[-1])
+            t2, r2, g2, _ = ep.block_rows(more, self.cfg.max_gap_s)
+            times, rows, n_gap = np.concatenate([times, t2]), np.vstack([rows, r2]), n_gap + g2
+        ep.t_int_ns = t_int_ns
         self.counters.gap_samples += n_gap
         segs = ep.inputs.segments(ep.t_int_ns, times)
         self._take_output(self.tracker.process(segs, times, rows))
@@ -321,14 +343,15 @@ class TwinLoop(CountersView):
         ep.t_int_ns = int(times[-1])
         ep.inputs.prune(ep.t_int_ns)
         c = self.counters
-        c.blocks += 1
+        c.blocks += len(taken)
         c.samples += times.size
         dt = time.perf_counter() - w0
         c.processing_s += dt
         c.processed_ns += advanced
         self._window[0] += advanced
         self._window[1] += dt
-        self.outbox.block_done(arrived)
+        for _, arrived in taken:
+            self.outbox.block_done(arrived)
 
     def _take_output(self, out: TrackerOutput) -> None:
         """Keep a tracker's outputs for the sinks; non-finite ones reset it instead."""

@@ -387,6 +387,41 @@ def test_centre_distance_band_covers_the_twins_own_step_error(model):
     assert s["c_cov"] >= 0.9
 
 
+def feed_as_the_loop(est, segs, t_ns, acc, block=100):
+    """``feed``, but two blocks at once whenever the filter's ``samples_wanted`` asks for
+    more than one (``TwinLoop`` hands over blocks that follow each other); the estimates
+    and the samples of each call."""
+    ests, sizes, i = [], [], 0
+    while i < t_ns.size:
+        n = block * max(1, est.samples_wanted // block)
+        est.process(segs[i:i + n], t_ns[i:i + n], acc[i:i + n])
+        ests += est.cycle_estimates
+        sizes.append(min(n, t_ns.size - i))
+        i += n
+    return ests, sizes
+
+
+def test_a_settled_filter_above_the_threshold_updates_once_per_two_blocks(model, converged):
+    """At 3500 rpm, once started, the filter asks for ``long_cycle_samples`` (200) and updates
+    once per 200 samples, with the accuracy of 100-sample cycles: the clearance within
+    0.35 um and inside 2 sigma, the centre distance within 0.1 um RMS, both covered. At
+    1000 rpm, below ``long_cycle_min_rpm``, it stays on 100."""
+    tu = EstimatorTuning()
+    assert converged[0].samples_wanted == tu.update_every_samples  # 1000 rpm
+    segs, t_ns, acc, truth, torques = plant_stream(17e-6, 3500.0, 1.5)
+    est = VirtualSensor.from_params(song2025(), *torques, model=model)
+    ests, sizes = feed_as_the_loop(est, segs, t_ns, acc)
+    start = round(tu.startup_s / DT / 100)  # the start-up's blocks, one by one
+    assert set(sizes[:start]) == {100}
+    assert sizes[start + 5:].count(tu.long_cycle_samples) >= 0.9 * len(sizes[start + 5:])
+    assert est.counters.updates == len(ests) <= start + (t_ns.size / 100 - start) / 2 + 5
+    s = score(ests, truth, 17e-6, 0.8)
+    assert s["c_err"] < 0.35e-6 and s["c_err"] < 2 * s["c_std"]
+    assert s["l_rms"] < 0.1e-6 and s["l_cov"] >= 0.9 and s["c_cov"] >= 0.9
+    late = [x.health for x in ests if x.t_ns >= 0.8e9]
+    assert late.count("ok") >= 0.9 * len(late)  # (one false alarm on 100 as on 200)
+
+
 @pytest.mark.timeout(120)  # the crawl it guards against took minutes
 def test_tooth_rattle_neither_crawls_nor_throws_the_mean_away(model):
     """At 6000 rpm the teeth separate most of the time and the vibration is chaotic: the

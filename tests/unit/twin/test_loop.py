@@ -226,6 +226,53 @@ def test_gap_between_blocks_is_predicted_across_without_measurements(model, y0):
                                   np.arange(4 * ROWS) * PERIOD)
 
 
+class LongCycleTracker(RecordingTracker):
+    samples_wanted = 2 * ROWS  # a UKF settled on long cycles (EstimatorTuning)
+
+
+def test_a_tracker_wanting_longer_cycles_gets_blocks_that_follow_in_one_call(model, y0):
+    """Blocks that follow without a hole go to the tracker together, up to the samples it
+    wants; a hole, and the end of the data, end a call early; nothing is lost or moved."""
+    items = [x for x in _drive_items(9) if not (isinstance(x, AccelBlock) and x.t0_ns ==
+                                                  5 * ROWS * PERIOD)]  # a hole: block 5
+    runs = {}
+    for cls in (RecordingTracker, LongCycleTracker):
+        tracker = cls(model, y0)
+        s = TwinLoop(tracker).run(IterSource(items))
+        assert s.blocks == 8 and s.gap_samples == ROWS and s.held_blocks == 0
+        runs[cls] = tracker, s
+    short, long_ = runs[RecordingTracker][0], runs[LongCycleTracker][0]
+    assert [t.size for t in short.times] == [ROWS] * 5 + [2 * ROWS, ROWS, ROWS]
+    # 0+1, 2+3, 4 alone (the hole follows), 6 after the hole's rows with 7 (the blocks'
+    # own samples count), then 8 alone (the end)
+    assert [t.size for t in long_.times] == [2 * ROWS, 2 * ROWS, ROWS, 3 * ROWS, ROWS]
+    # the same segments (the torque's cubic to rounding: its spans are cut elsewhere)
+    np.testing.assert_allclose(long_.all_segs(), short.all_segs(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(np.vstack(long_.accel), np.vstack(short.accel))
+    np.testing.assert_array_equal(np.concatenate(long_.times), np.concatenate(short.times))
+    a, b = runs[LongCycleTracker][1].last_state, runs[RecordingTracker][1].last_state
+    assert a.t_ns == b.t_ns and a.center_distance_m == pytest.approx(b.center_distance_m,
+                                                                      rel=1e-12)
+
+
+def test_a_long_cycle_waits_for_the_next_block_but_not_past_a_silence(model, y0):
+    items = _drive_items(3)
+    tracker = LongCycleTracker(model, y0)
+    loop = TwinLoop(tracker, config=LoopConfig(hold_timeout_s=0.5))
+    blocks = [i for i, x in enumerate(items) if isinstance(x, AccelBlock)]
+    for x in items[:blocks[0] + 1]:
+        loop.feed(x, now=10.0)
+    assert loop.process(now=10.1) == 0  # block 0 waits for block 1
+    for x in items[blocks[0] + 1:blocks[1] + 1]:
+        loop.feed(x, now=10.2)
+    assert loop.process(now=10.2) == 2 and [t.size for t in tracker.times] == [2 * ROWS]
+    for x in items[blocks[1] + 1:]:
+        loop.feed(x, now=10.3)
+    assert loop.process(now=10.4) == 0
+    assert loop.process(now=10.81) == 1  # the accelerometers silent for 0.5 s: alone
+    assert [t.size for t in tracker.times] == [2 * ROWS, ROWS]
+
+
 class FakeClock:
     def __init__(self) -> None:
         self.t = 1000.0
