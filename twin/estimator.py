@@ -430,7 +430,7 @@ class VirtualSensor(FilterLifecycle):
                 k: (v, sd * f) for k, (v, sd) in self.parameter_estimates(pts).items()},
             clearance_model_std_m=tu.clearance_model_std_m,
             center_distance_model_std_m=(tu.held_center_distance_std_m if self._held
-                                         else tu.center_distance_model_std_m),
+                                         else tu.center_distance_model_std_m * f),
             nis=self.monitor.mean(), health=self.health(evidence).value,
             noise_std_m_per_s2=float(np.sqrt(self.noise_var.mean())),
             offsets=(self.offsets.mean, self.offsets.std) if tu.channel_offsets_free else None)

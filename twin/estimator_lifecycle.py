@@ -172,7 +172,11 @@ class FilterLifecycle:
         times further than their covariance allowed: the filter is overconfident, and not
         only in them, since the fast states carry what the slow ones got wrong (at 300 rpm
         with K_b x1.2 the centre distance's sigma has no part from the slow states at all,
-        yet it was 2 sigma off 22 % of the time). The estimates themselves are unchanged."""
+        yet it was 2 sigma off 22 % of the time). It widens the centre distance's model error
+        too (``center_distance_model_std_m``), the larger part of its band: at 4500 rpm with a
+        5 um clearance a drift ratio of 11 stood beside a centre distance 0.2 um off at a
+        0.083 um sigma for 0.5 s (2-sigma coverage 87 %). The estimates themselves are
+        unchanged."""
         return math.sqrt(self._drift_ratio) if self._drift_ratio > 1.0 else 1.0
 
     def _advance_alone(self, x: np.ndarray, segs: np.ndarray, step_s: float | None = None

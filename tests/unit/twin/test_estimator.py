@@ -557,6 +557,24 @@ def test_reinflation_covers_the_clearance_and_the_parameters(converged):
     assert np.isfinite(est.last_estimate.nis)
 
 
+def test_a_drift_widens_the_whole_centre_distance_band(converged):
+    """A drift ratio r (the slow states moved r times further than their covariance allowed)
+    widens the published sigmas by sqrt(r), the centre distance's model error too: it is the
+    larger part of that band (0.08 um against the points' 0.01-0.03 um), and with it left as
+    it was a 4500 rpm plant with a 5 um clearance stood 0.2 um off at 0.083 um for 0.5 s."""
+    est = copy.deepcopy(converged[0])
+    seg = np.array(est.model.constant_segment(1e-4))
+    est._derived(seg, 0)
+    calm = est.last_estimate
+    est._drift_ratio = 9.0
+    est._derived(seg, 0)
+    drifting = est.last_estimate
+    assert drifting.center_distance_m == calm.center_distance_m  # the estimate unchanged
+    assert drifting.center_distance_std_m == pytest.approx(3.0 * calm.center_distance_std_m,
+                                                           rel=1e-9)
+    assert calm.center_distance_std_m < 1.5 * est.tuning.center_distance_model_std_m
+
+
 def test_a_clearance_past_the_models_bound_is_published_wide(converged):
     """Where the data cannot bound the clearance (tooth rattle) ln c drifts past the bound the
     model is given (546 um). The published sigma must then say so: the lognormal's own spread
