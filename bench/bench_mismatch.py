@@ -25,6 +25,7 @@ plant's sensor model flags on ``twin record``; without them they are listed as p
     python bench/bench_mismatch.py --quick --jobs 2
     python bench/bench_mismatch.py --jobs 2 --json bench_mismatch.json
     python bench/bench_mismatch.py --jobs 2 --uncalibrated-only   # no twin calibrate
+    python bench/bench_mismatch.py --jobs 2 --uncalibrated-only --other-values  # 27 more
     python bench/bench_mismatch.py --jobs 2 --markdown docs/bench_mismatch.md \
         --figure docs/bench_mismatch.png   # the table and a figure, as in docs/
 """
@@ -132,6 +133,44 @@ def cases() -> list[Case]:
     for axis, f in (("x", 0.6), ("y", 1.5)):  # a housing stiffer along one axis
         c.append(Case(f"driven support k_{axis} x{f:g}",
                       [f"driven_support.stiffness_{axis}_N_per_m={SUPPORT * f:.6g}"]))
+    return c
+
+
+def other_cases() -> list[Case]:
+    """Plants with values no issue names (``--other-values``): is the filter honest beyond
+    the list it was built against?"""
+    c = []
+    for f in (0.7, 1.4):
+        c.append(Case(f"K_b x{f:g}", [_kb(f)]))
+    for f in (0.65, 1.35):
+        c.append(Case(f"driven support x{f:g}", _support(f)))
+    for f in (0.5, 1.6):
+        c.append(Case(f"mesh damping x{f:g}", [f"gears.mesh_damping_ratio={XI_M * f:.6g}"]))
+    c.append(Case("noise 0.5", noise=0.5))
+    c.append(Case("noise 2.0", noise=2.0))
+    c.append(Case("clearance 8 um", clearance_um=8.0))
+    c.append(Case("clearance 30 um", clearance_um=30.0))
+    c.append(Case("nothing, 2000 rpm", speed_rpm=2000.0))
+    c.append(Case("nothing, 4500 rpm", speed_rpm=4500.0))
+    c.append(Case("nothing, 4000 rpm", speed_rpm=4000.0))
+    c.append(Case("nothing, 5000 rpm", speed_rpm=5000.0))
+    c.append(Case("nothing, 5500 rpm", speed_rpm=5500.0))
+    c.append(Case("K_b x1.2, 4500 rpm", [_kb(1.2)], speed_rpm=4500.0))
+    c.append(Case("run-up 3000-5000 rpm", speed_rpm=3000.0, profile="runup", to_speed_rpm=5000.0))
+    c.append(Case("run-up 500-2500 rpm", speed_rpm=500.0, profile="runup", to_speed_rpm=2500.0))
+    c.append(Case("K_b x0.9, support x1.15, STE x1.15, xi_m x0.8",
+                  [_kb(0.9), f"gears.ste_amplitude_m={EA * 1.15:.6g}",
+                   f"gears.mesh_damping_ratio={XI_M * 0.8:.6g}"] + _support(1.15)))
+    c.append(Case("gravity 45 deg off", ["loads.gravity_direction_deg=-45"]))
+    c.append(Case("accel gain x0.97", sensor_flags=["--accel-gain", "0.97"]))
+    c.append(Case("eccentricity 10 um pinion", ["gears.mass_eccentricity_pinion_m=1e-05"]))
+    c.append(Case("accel axes rotated -3 deg", sensor_flags=["--accel-misalignment-deg", "-3"]))
+    c.append(Case("bearing damping x0.7, support damping x1.5",
+                  [f"bearing.damping_Ns_per_m={CB * 0.7:.6g}"]
+                  + [f"driven_support.damping_{a}_Ns_per_m={C_SUPPORT * 1.5:.6g}" for a in "xy"]))
+    c.append(Case("STE amplitude x0.6", [f"gears.ste_amplitude_m={EA * 0.6:.6g}"]))
+    c.append(Case("load steps, K_b x1.15", [_kb(1.15)], profile="steps"))
+    c.append(Case("K_b x0.85, 1500 rpm", [_kb(0.85)], speed_rpm=1500.0))
     return c
 
 
@@ -374,6 +413,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="cases in parallel processes")
     ap.add_argument("--only", nargs="+", default=None, metavar="TEXT",
                     help="only cases whose name contains one of these")
+    ap.add_argument("--other-values", action="store_true",
+                    help="the 27 cases with values no issue names instead (other_cases)")
     ap.add_argument("--fit", nargs="+", default=list(CALIBRATION_FIT), metavar="NAME",
                     help="what twin calibrate fits (default: the physical and sensor knobs)")
     ap.add_argument("--uncalibrated-only", action="store_true",
@@ -388,7 +429,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from yardstick import yardstick_line, yardstick_s
 
-    todo = [c for c in cases() if c.quick or not args.quick]
+    todo = [c for c in (other_cases() if args.other_values else cases())
+            if c.quick or not args.quick]
     if args.only:
         todo = [c for c in todo if any(o in c.name for o in args.only)]
     y0 = yardstick_s()
