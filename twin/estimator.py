@@ -9,8 +9,8 @@ Logarithms keep every sigma point's value positive and make a random walk relati
 ``consider`` parameters are never updated (Schmidt): their prior uncertainty widens the
 clearance's instead of biasing it. The rigid rotation is prescribed by the speed stream.
 
-Cycle: about every ``update_every_samples`` samples (``long_cycle_samples`` once settled above
-``long_cycle_min_rpm``: ``samples_wanted``) one predict crosses them all (every
+Cycle: about every ``update_every_samples`` samples (``long_cycle_factor`` times that once
+settled above ``long_cycle_min_rpm``: ``samples_wanted``) one predict crosses them all (every
 sigma point in one compiled call, ``parallel_kernels.propagate_points``, process noise added
 before). The update uses *every* sample of the cycle, the stacked whitened measurement
 projected on the span of the points' predicted samples (``estimator_update.project_on_span``:

@@ -217,7 +217,8 @@ class FilterLifecycle:
 
     @property
     def samples_wanted(self) -> int:
-        """Samples the next cycle takes (``EstimatorTuning.long_cycle_samples`` once settled
+        """Samples the next cycle takes (``EstimatorTuning.long_cycle_factor`` times
+        ``update_every_samples`` once settled
         on the narrow points above ``long_cycle_min_rpm``, else ``update_every_samples``):
         the loop hands over that many at once when they are ready."""
         tu = self.tuning
@@ -225,7 +226,8 @@ class FilterLifecycle:
                        or self._rattle_left or self.streak.count or self.settling.active)
         fast = abs(self._speed_rad_s) * 30.0 / math.pi >= tu.long_cycle_min_rpm
         narrow = self.points_kind == tu.sigma_points
-        return tu.long_cycle_samples if settled and fast and narrow else tu.update_every_samples
+        factor = tu.long_cycle_factor if settled and fast and narrow else 1
+        return factor * tu.update_every_samples
 
     def _points_for_cycle(self) -> str:
         """The start-up's points, then the clearance posterior's (``EstimatorTuning.

@@ -102,12 +102,14 @@ class EstimatorTuning:
     ``twin.estimator``). One cycle per 100-sample block: 40 took 1.5x as long end to end for
     the same accuracy. (Before
     ``alternate_simplex``, 100 biased the clearance by 0.5 um with a 1.0 m/s^2 sensor.)"""
-    long_cycle_samples: int = 200
-    """Samples per cycle once the filter has settled on its narrow points (not starting,
-    recovering, drifting or in rattle) above ``long_cycle_min_rpm``: the loop then hands it
-    two 100-sample blocks at once (``TwinLoop``, ``samples_wanted``), which halves the
-    per-cycle work (update, outputs, the loop's Python) against the data; the points'
-    propagation, the most of it, costs the same per sample. ``update_every_samples``: never."""
+    long_cycle_factor: int = 2
+    """Cycles of this many times ``update_every_samples`` once the filter has settled on its
+    narrow points (not starting, recovering, drifting or in rattle) above
+    ``long_cycle_min_rpm``: the loop then hands it two 100-sample blocks at once
+    (``TwinLoop``, ``samples_wanted``), which halves the per-cycle work (update, outputs, the
+    loop's Python) against the data; the points' propagation, the most of it, costs the
+    same per sample. 1: never. A factor, so that shorter cycles asked for (1 ms ones in
+    rattle, README) stay short relative to what was asked."""
     long_cycle_min_rpm: float = 2500.0
     """Below this speed the cycles stay short: on 20 ms cycles at 300 rpm with K_b x1.2 the
     filter read ``ok`` while more than 2 sigma off 62-78 % of the time (0 % on 10 ms cycles),

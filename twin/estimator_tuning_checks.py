@@ -25,15 +25,11 @@ def check_tuning(tu: EstimatorTuning) -> None:
         _check(tu.prior_std_field(name), tu.prior_std_of(name), 0.0)
         _check(f"{name}_walk_per_sqrt_s", getattr(tu, f"{name}_walk_per_sqrt_s"), 0.0,
                lo_open=False)
-    for name in ("update_every_samples", "nis_window_updates", "max_rejections",
-                 "recovery_updates"):
+    for name in ("update_every_samples", "long_cycle_factor", "nis_window_updates",
+                 "max_rejections", "recovery_updates"):
         v = getattr(tu, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ParameterError(f"{name} must be a positive integer, got {v!r}")
-    v = tu.long_cycle_samples
-    if isinstance(v, bool) or not isinstance(v, int) or v < tu.update_every_samples:
-        raise ParameterError(f"long_cycle_samples must be an integer >= update_every_samples "
-                             f"({tu.update_every_samples}), got {v!r}")
     _check("long_cycle_min_rpm", tu.long_cycle_min_rpm, 0.0, 1e6, lo_open=False)
     v = tu.restart_after_recoveries
     if isinstance(v, bool) or not isinstance(v, int) or v < 0:

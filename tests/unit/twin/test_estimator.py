@@ -402,7 +402,7 @@ def feed_as_the_loop(est, segs, t_ns, acc, block=100):
 
 
 def test_a_settled_filter_above_the_threshold_updates_once_per_two_blocks(model, converged):
-    """At 3500 rpm, once started, the filter asks for ``long_cycle_samples`` (200) and updates
+    """At 3500 rpm, once started, the filter asks for ``long_cycle_factor`` x 100 and updates
     once per 200 samples, with the accuracy of 100-sample cycles: the clearance within
     0.35 um and inside 2 sigma, the centre distance within 0.1 um RMS, both covered. At
     1000 rpm, below ``long_cycle_min_rpm``, it stays on 100."""
@@ -413,7 +413,9 @@ def test_a_settled_filter_above_the_threshold_updates_once_per_two_blocks(model,
     ests, sizes = feed_as_the_loop(est, segs, t_ns, acc)
     start = round(tu.startup_s / DT / 100)  # the start-up's blocks, one by one
     assert set(sizes[:start]) == {100}
-    assert sizes[start + 5:].count(tu.long_cycle_samples) >= 0.9 * len(sizes[start + 5:])
+    long = tu.long_cycle_factor * tu.update_every_samples
+    assert long == 200
+    assert sizes[start + 5:].count(long) >= 0.9 * len(sizes[start + 5:])
     assert est.counters.updates == len(ests) <= start + (t_ns.size / 100 - start) / 2 + 5
     s = score(ests, truth, 17e-6, 0.8)
     assert s["c_err"] < 0.35e-6 and s["c_err"] < 2 * s["c_std"]

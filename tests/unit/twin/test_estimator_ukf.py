@@ -359,8 +359,8 @@ def test_tuning_is_validated_and_lives_apart_from_the_parameters():
         EstimatorTuning(sigma_points="julier")
     with pytest.raises(ParameterError, match="update_every_samples"):
         EstimatorTuning(update_every_samples=0)
-    with pytest.raises(ParameterError, match="long_cycle_samples"):
-        EstimatorTuning(long_cycle_samples=50)  # shorter than update_every_samples
+    with pytest.raises(ParameterError, match="long_cycle_factor"):
+        EstimatorTuning(long_cycle_factor=0)
     with pytest.raises(ParameterError, match="long_cycle_min_rpm"):
         EstimatorTuning(long_cycle_min_rpm=-1.0)
     with pytest.raises(ParameterError, match="wide_sigma_points"):
