@@ -217,10 +217,9 @@ class FilterLifecycle:
 
     @property
     def samples_wanted(self) -> int:
-        """Samples the next cycle takes (``EstimatorTuning.long_cycle_factor`` times
-        ``update_every_samples`` once settled
-        on the narrow points above ``long_cycle_min_rpm``, else ``update_every_samples``):
-        the loop hands over that many at once when they are ready."""
+        """Samples the next cycle takes: ``update_every_samples``, times
+        ``EstimatorTuning.long_cycle_factor`` once settled on the narrow points above
+        ``long_cycle_min_rpm``; the loop hands over that many at once when they are ready."""
         tu = self.tuning
         settled = not (self._cold or self._starting or self._recovering_left or self._drifting
                        or self._rattle_left or self.streak.count or self.settling.active)

@@ -52,6 +52,7 @@ import numpy as np
 
 from .admission import LOOP_REASONS, SeqCounter, entry_fault
 from .epoch import Epoch
+from .inputs import block_rows
 from .loop_config import LoopConfig
 from .loop_report import CountersView, LoopCounters, LoopSummary
 from .loop_run import run_loop
@@ -330,12 +331,9 @@ class TwinLoop(CountersView):
             if restart == "gap":
                 self._once("gap_reset", "a gap of more than %g s between blocks: tracker "
                            "resumed", self.cfg.max_gap_s)
-        t_int_ns = ep.t_int_ns
-        for more, _ in taken[1:]:  # no hole between them, so no restart
-            ep.t_int_ns = int(times[-1])
-            t2, r2, g2, _ = ep.block_rows(more, self.cfg.max_gap_s)
-            times, rows, n_gap = np.concatenate([times, t2]), np.vstack([rows, r2]), n_gap + g2
-        ep.t_int_ns = t_int_ns
+        for more, _ in taken[1:]:  # each follows the last without a hole (Epoch.partners)
+            t2, r2, _ = block_rows(more, int(times[-1]), ep.period_ns)
+            times, rows = np.concatenate([times, t2]), np.vstack([rows, r2])
         self.counters.gap_samples += n_gap
         segs = ep.inputs.segments(ep.t_int_ns, times)
         self._take_output(self.tracker.process(segs, times, rows))
