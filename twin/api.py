@@ -91,7 +91,7 @@ class _Collect:
 
 
 def replay(path: str, params: SystemParams | None = None, *, estimator: str = "ukf",
-           sensor_corrections: str | None = None) -> ReplayResult:
+           sensor_corrections: str | None = None, tuning=None) -> ReplayResult:
     """Run the live twin's loop over a recorded drive (an MCAP file), as fast as possible.
 
     Parameters
@@ -105,6 +105,8 @@ def replay(path: str, params: SystemParams | None = None, *, estimator: str = "u
     sensor_corrections : str, optional
         A calibration record (``PARAMS.calibration.json`` of ``twin calibrate``) whose sensor
         corrections (gain, bias, axis turn, delay) are undone on the accelerometer blocks.
+    tuning : twin.estimator_tuning.EstimatorTuning, optional
+        The UKF virtual sensor's settings (default: ``EstimatorTuning()``).
 
     Returns
     -------
@@ -126,7 +128,7 @@ def replay(path: str, params: SystemParams | None = None, *, estimator: str = "u
     from .sensor_correction import SensorCorrection
 
     params = song2025() if params is None else params
-    tracker = make_tracker(params, estimator)
+    tracker = make_tracker(params, estimator, tuning)
     correction = (None if sensor_corrections is None
                   else SensorCorrection.from_file(sensor_corrections))
     sink = _Collect()

@@ -82,6 +82,8 @@ def replay_task(path: str, options: dict) -> dict:
     for name, flag in _PASSED_OPTIONS:
         if options.get(name) is not None:
             argv += [flag, str(options[name])]
+    for item in options.get("tuning") or ():
+        argv += ["--tuning", item]
     args = build_parser(only="replay").parse_args(argv)
     args.file = path
     args.progress = False
@@ -96,7 +98,16 @@ def replay_task(path: str, options: dict) -> dict:
 
 
 def _options(args: argparse.Namespace) -> dict:
-    return {name: getattr(args, name, None) for name, _flag in _PASSED_OPTIONS}
+    """The options each task gets: plain data, and the tuning as ``NAME=VALUE`` texts (read
+    and checked here, once, so that a worker elsewhere needs no --tuning-file)."""
+    from twin.estimator_tuning_overrides import tuning_assignments, tuning_changes
+
+    from .common import load_tuning
+
+    out = {name: getattr(args, name, None) for name, _flag in _PASSED_OPTIONS}
+    tuning = load_tuning(args)
+    out["tuning"] = [] if tuning is None else tuning_assignments(tuning_changes(tuning))
+    return out
 
 
 def _refuse_file_outputs(args: argparse.Namespace) -> None:

@@ -18,13 +18,16 @@ import warnings
 
 from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, from_study, resolve
 from twin.estimator_tuning import EstimatorTuning
+from twin.estimator_tuning_overrides import tuning_changes
 from twin.params import load_parameters
 
 from . import CliError
 from .common import (
     add_parameters_arg,
+    add_tuning_args,
     check_output_path,
     load_sensor_correction,
+    load_tuning,
     positive_float,
     print_json,
 )
@@ -63,6 +66,7 @@ def add_parser(sub) -> None:
                    help="summary.json of 'twin study identifiability': fit its recommended "
                         "list when --fit is not given")
     add_parameters_arg(p)
+    add_tuning_args(p)  # the check's UKF twin: monitor with the same settings
     p.add_argument("--max-step-us", type=positive_float, default=5.0,
                    help="RK4 step of the fitted model (default 5 us)")
     p.add_argument("--skip-s", type=positive_float, default=0.2,
@@ -120,7 +124,7 @@ alone: a K_b x1.25 plant's fit (bench_mismatch) found 9.996 +- 0.155 um of 10 an
 
 
 def check_fit(drive_path: str, params_path: str, clearance_m: float,
-              with_corrections: bool) -> dict:
+              with_corrections: bool, tuning=None) -> dict:
     """Replay the commissioning drive through the UKF twin with the fitted parameters (and
     their sensor corrections): a fit that explains the drive lets the twin find the known
     clearance; a fit gone to another minimum (K_b x0.8 in bench_mismatch: gravity at 51
@@ -129,7 +133,8 @@ def check_fit(drive_path: str, params_path: str, clearance_m: float,
     from twin.api import replay
 
     out = replay(drive_path, load_parameters(params_path),
-                 sensor_corrections=record_path(params_path) if with_corrections else None)
+                 sensor_corrections=record_path(params_path) if with_corrections else None,
+                 tuning=tuning)
     est = out.estimates
     c, c_std = est["bearing_clearance_m"][-1], est["bearing_clearance_std_m"][-1]
     health = est["health"][-1]
@@ -140,6 +145,7 @@ def check_fit(drive_path: str, params_path: str, clearance_m: float,
     return {"clearance_m": float(c), "clearance_std_m": float(c_std),
             "error_m": float(err), "health": str(health), "ok_share": float(ok_share),
             "passed": bool(passed),
+            "tuning": {} if tuning is None else tuning_changes(tuning),
             "criterion": f"|error| <= 2 std + {CHECK_TOLERANCE_M * 1e6:g} um at the end and "
                          f"health ok at least {CHECK_OK_SHARE:.0%} of the drive's second half, "
                          "UKF twin with the fitted parameters"}
@@ -202,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     clearance_m = check_clearance_um(args.known_clearance_um)
+    tuning = load_tuning(args)
     knobs = resolve(_names_to_fit(args))
     if args.max_evaluations < 2:
         raise CliError("--max-evaluations must be at least 2")
@@ -240,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
     if args.check:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            check = check_fit(args.file, args.out, clearance_m, bool(result.sensor))
+            check = check_fit(args.file, args.out, clearance_m, bool(result.sensor), tuning)
         record["check"] = check
         _write_record(args.out, record)
     status = 1 if check is not None and not check["passed"] else 0

@@ -152,6 +152,42 @@ def add_sensor_corrections_arg(p: argparse.ArgumentParser) -> None:
                         "holding a sensor_corrections object")
 
 
+def add_tuning_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tuning", action="append", default=[], metavar="NAME=VALUE",
+                   help="a setting of the UKF virtual sensor (a field of "
+                        "twin.estimator_tuning.EstimatorTuning, e.g. "
+                        "accel_noise_std_m_per_s2=0.5 or sensor_gain=estimate); repeatable, "
+                        "over --tuning-file")
+    p.add_argument("--tuning-file", metavar="FILE.json",
+                   help="settings of the UKF virtual sensor as a JSON object {NAME: VALUE}")
+
+
+def load_tuning(args: argparse.Namespace):
+    """The :class:`twin.estimator_tuning.EstimatorTuning` that ``--tuning-file`` and
+    ``--tuning`` ask for (the latter wins), or None when neither is given."""
+    items = getattr(args, "tuning", None) or []
+    path = getattr(args, "tuning_file", None)
+    if not items and not path:
+        return None
+    from twin.estimator_tuning_overrides import parse_assignments, tuning_with
+
+    changes: dict = {}
+    if path:
+        if not os.path.isfile(path):
+            raise CliError(f"--tuning-file: no such file: {path}")
+        try:
+            with open(path, encoding="utf-8") as fh:
+                loaded = json.load(fh)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise CliError(f"--tuning-file: {path} is not readable JSON ({exc})") from None
+        if not isinstance(loaded, dict):
+            raise CliError(f"--tuning-file: {path} must hold a JSON object {{NAME: VALUE}}, "
+                           f"not {type(loaded).__name__}")
+        changes.update(loaded)
+    changes.update(parse_assignments(items))
+    return tuning_with(changes)
+
+
 def load_sensor_correction(parameters: str, choice: str = "auto"):
     """The :class:`twin.sensor_correction.SensorCorrection` that ``--sensor-corrections``
     names (None when there is none to apply); a bad file is a one-line CliError."""

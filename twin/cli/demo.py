@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from . import CliError
-from .common import add_sensor_corrections_arg, check_output_dir
+from .common import add_sensor_corrections_arg, add_tuning_args, check_output_dir, load_tuning
 from .common import speedup as speedup_type
 from .live import LiveSession, StatusLine, StopFlag, fmt_um, run_live, setup_logging
 from .summary import summary_dict
@@ -60,6 +60,7 @@ def add_parser(sub) -> None:
     p.add_argument("--parameters", default="song2025", metavar="NAME|FILE.json",
                    help="the twin's parameter set (default song2025)")
     add_sensor_corrections_arg(p)
+    add_tuning_args(p)
     p.add_argument("--speedup", type=speedup_type, default=1.0,
                    help="play the drive this many times faster than real time, in [0.001, "
                         "1000] (default 1)")
@@ -94,6 +95,9 @@ def run(args: argparse.Namespace) -> int:
     from bridges import zenoh_io as bz
 
     setup_logging(args.verbose)
+    if load_tuning(args) is not None and args.estimator != "ukf":  # before the plant starts
+        raise CliError("--tuning and --tuning-file set the UKF virtual sensor; they do not "
+                       f"apply to --estimator {args.estimator}")
     recording = find_recording(args.recording or DEFAULT_RECORDING)
     where = ", ".join(str(d) for d in recordings_dirs())
     if recording is None and args.recording is not None:
@@ -114,8 +118,9 @@ def run(args: argparse.Namespace) -> int:
     live = argparse.Namespace(
         prefix=args.prefix, zenoh_config=args.zenoh_config, connect=list(args.connect),
         listen=[endpoint, *args.listen[1:]], mode=None, parameters=args.parameters,
-        sensor_corrections=args.sensor_corrections,
-        estimator=args.estimator, mcap=str(mcap_path), rrd=str(rrd_path),
+        sensor_corrections=args.sensor_corrections, tuning=args.tuning,
+        tuning_file=args.tuning_file, estimator=args.estimator, mcap=str(mcap_path),
+        rrd=str(rrd_path),
         rerun_serve=args.rerun_serve, hold_timeout_s=0.5, state_rate_hz=100.0,
         stale_after_s=2.0, duration_s=None, exit_when_plant_leaves=True,
         status_line=args.status_line)

@@ -5,6 +5,7 @@ file sinks, signal handling and the live status line (Zenoh arguments and sessio
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import signal
@@ -15,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from twin import __version__
+from twin.estimator_tuning_overrides import tuning_changes
 from twin.loop import LoopConfig, LoopSummary, Sink, TwinLoop
 from twin.params import SystemParams, load_parameters
 from twin.signals import LoopState, Status
@@ -24,7 +26,9 @@ from .common import (
     OPTIONS,
     add_parameters_arg,
     add_sensor_corrections_arg,
+    add_tuning_args,
     load_sensor_correction,
+    load_tuning,
     positive_float,
 )
 from .zenoh_links import (
@@ -57,6 +61,7 @@ def _positive_int(text: str) -> int:
 def add_loop_args(p: argparse.ArgumentParser) -> None:
     add_parameters_arg(p)
     add_sensor_corrections_arg(p)
+    add_tuning_args(p)
     p.add_argument("--estimator", choices=ESTIMATORS, default="ukf",
                    help="ukf: the virtual sensor (default); none: the model alone, open loop")
     p.add_argument("--mcap", metavar="FILE.mcap", help="log inputs and outputs to MCAP")
@@ -81,11 +86,15 @@ def add_loop_args(p: argparse.ArgumentParser) -> None:
 # --------------------------------------------------------------------------- tracker and sinks
 
 
-def make_tracker(params: SystemParams, estimator: str):
-    """The UKF virtual sensor (or the open-loop model) started at the nominal loads."""
+def make_tracker(params: SystemParams, estimator: str, tuning=None):
+    """The UKF virtual sensor (or the open-loop model) started at the nominal loads;
+    ``tuning``: the UKF's :class:`twin.estimator_tuning.EstimatorTuning` (None: defaults)."""
     from twin.model import build_model
     from twin.simulation import static_equilibrium
 
+    if tuning is not None and estimator != "ukf":
+        raise CliError("--tuning and --tuning-file set the UKF virtual sensor; they do not "
+                       f"apply to --estimator {estimator}")
     lo = params.loads
     model = build_model(params)
     if estimator == "ukf":
@@ -95,7 +104,7 @@ def make_tracker(params: SystemParams, estimator: str):
             raise CliError(f"the UKF estimator is not available ({exc}); use --estimator none"
                            ) from None
         return VirtualSensor.from_params(params, lo.input_torque_mean_Nm,
-                                         lo.load_torque_mean_Nm, model=model)
+                                         lo.load_torque_mean_Nm, model=model, tuning=tuning)
     from twin.tracking import OpenLoopTracker
 
     y0 = static_equilibrium(model, lo.input_torque_mean_Nm, lo.load_torque_mean_Nm)
@@ -127,9 +136,11 @@ def warm_up(tracker, params: SystemParams) -> None:
 
 
 def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
-               serve_port: int | None = None, shed: bool = False) -> list[Sink]:
+               serve_port: int | None = None, shed: bool = False,
+               tuning=None) -> list[Sink]:
     """MCAP and Rerun sinks asked for on the command line (closed by :func:`close_sinks`);
-    ``shed``: a live twin's sinks shed load when their writers fall behind (counted)."""
+    ``shed``: a live twin's sinks shed load when their writers fall behind (counted);
+    ``tuning``: the UKF's settings, noted in the MCAP's metadata where not the defaults."""
     from bridges.pieces import Retention, SplitPolicy
     from bridges.sinks import McapSink, RerunSink
 
@@ -145,6 +156,8 @@ def file_sinks(args: argparse.Namespace, params: SystemParams, command: str,
         if getattr(args, "mcap", None):
             meta = {"command": command, "version": __version__,
                     "estimator": args.estimator, "parameter_set": params.name}
+            if tuning is not None:
+                meta["estimator_tuning"] = json.dumps(tuning_changes(tuning), sort_keys=True)
             sinks.append(McapSink(args.mcap, metadata=meta,
                                   attachments={"twin_parameters.json": params.to_json()},
                                   **pieces))
@@ -366,7 +379,8 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     if correction is not None and not OPTIONS.quiet:
         print(f"{label}: undoing the calibrated accelerometer {correction.describe()}",
               file=sys.stderr, flush=True)
-    tracker = make_tracker(params, args.estimator)
+    tuning = load_tuning(args)
+    tracker = make_tracker(params, args.estimator, tuning)
     warm_up(tracker, params)
     config = zenoh_config(args, "twin")
     session = open_session(config)
@@ -374,7 +388,8 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     sinks: list = []
     source = None
     try:
-        sinks = file_sinks(args, params, label, getattr(args, "rerun_serve", None), shed=True)
+        sinks = file_sinks(args, params, label, getattr(args, "rerun_serve", None), shed=True,
+                           tuning=tuning)
         zsink = ZenohSink(session, args.prefix, state_rate_hz=args.state_rate_hz)
         sinks.append(zsink)
         source = ZenohSource(session, args.prefix)

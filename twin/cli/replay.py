@@ -14,12 +14,13 @@ import os
 import sys
 import warnings
 
+from twin.estimator_tuning_overrides import tuning_changes
 from twin.loop import LoopConfig, PacedSource, TwinLoop
 from twin.params import load_parameters
 
 from . import CliError
 from .batch import add_batch_args, run_batch
-from .common import Progress, load_sensor_correction, positive_float, print_json
+from .common import Progress, load_sensor_correction, load_tuning, positive_float, print_json
 from .live import (
     StopFlag,
     add_loop_args,
@@ -100,7 +101,8 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
     params = load_parameters(args.parameters)
     correction = load_sensor_correction(args.parameters,
                                         getattr(args, "sensor_corrections", "auto"))
-    tracker = make_tracker(params, args.estimator)
+    tuning = load_tuning(args)
+    tracker = make_tracker(params, args.estimator, tuning)
     paths = _expand([args.file] if isinstance(args.file, str) else list(args.file))
     name = paths[0] if len(paths) == 1 else f"{len(paths)} pieces from {paths[0]}"
     with warnings.catch_warnings():
@@ -115,7 +117,7 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
     if t_first is None:
         raise CliError(f"{name} holds no drive (no speed, torque or accelerometer data)")
     span = max(1, t_last - t_first)
-    own_sinks = file_sinks(args, params, "twin replay")
+    own_sinks = file_sinks(args, params, "twin replay", tuning=tuning)
     sinks = [*own_sinks, *extra_sinks]
     loop_src = PacedSource(source, args.speedup) if args.pace else source
     progress = Progress("twin replay", enabled=args.progress)
@@ -138,6 +140,7 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
     d["sinks"] = sinks_report(own_sinks)
     d["estimator"] = args.estimator
     d["sensor_correction"] = None if correction is None else dataclasses.asdict(correction)
+    d["tuning"] = {} if tuning is None else tuning_changes(tuning)
     if stop.signum is not None:
         print(f"twin replay: stopped by signal {stop.signum}; the files are finished",
               file=sys.stderr)
@@ -168,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
 
         undone = SensorCorrection(**d["sensor_correction"]).describe()
         print(f"  accelerometer corrections undone (calibrated): {undone}")
+    if d["tuning"]:
+        print(f"  virtual sensor settings: {json.dumps(d['tuning'], sort_keys=True)}")
     m = d["messages"]
     print(f"  messages: {m['accepted']} accepted, {m['rejected']} rejected "
           f"{json.dumps(m['rejected_by_reason'])}; held blocks {d['held_blocks']}")

@@ -7,11 +7,14 @@ from __future__ import annotations
 import argparse
 import json
 
+from twin.estimator_tuning_overrides import tuning_changes
+
 from . import CliError
 from .common import (
     OPTIONS,
     bounded_float,
     check_output_path,
+    load_tuning,
     non_negative_float,
     print_json,
 )
@@ -84,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     summary, loop = run_live(args, ready=ready, stop=stop)
     d = summary_dict(summary, live=True)
     d["sinks"] = sinks_report(loop.sinks)  # written files, samples shed by reason
+    tuning = load_tuning(args)
+    d["tuning"] = {} if tuning is None else tuning_changes(tuning)
     if args.json:
         print_json(d)
     else:
