@@ -29,7 +29,8 @@ import numpy as np
 from yardstick import yardstick_line
 
 from twin.drives import Drive
-from twin.estimator import I_THETA, PARAMETER_COLUMNS, VirtualSensor
+from twin.estimator import I_THETA, VirtualSensor
+from twin.estimator_kernels import PARAMETER_COLUMNS, RATIO_PARAMETERS
 from twin.estimator_sensor import ANGLE_PARAMETERS
 from twin.estimator_tuning import EstimatorTuning
 from twin.model import build_model
@@ -102,6 +103,12 @@ def mismatch_scenarios(duration_s: float = 4.0) -> list[Scenario]:
               "accel axes turned 2 deg": {"misalignment_deg": (2.0, 2.0)},
               "accel axes turned 3/-1 deg": {"misalignment_deg": (3.0, -1.0)}}
     return out + [Scenario(n, c, d, duration_s, sensor=f) for n, f in faults.items()]
+
+
+SHORT = {"hertz_constant": "K_b", "support_stiffness": "k_s", "support_anisotropy": "kx/ky",
+         "mesh_damping": "c_m", "ste_amplitude": "e_a", "bearing_damping": "c_b",
+         "support_damping": "c_s", "sensor_gain": "gain"}
+"""Short names of the parameters in the printed rows."""
 
 
 def speed_scenarios(duration_s: float = 4.0) -> list[Scenario]:
@@ -231,7 +238,8 @@ def run(sc: Scenario, tuning: EstimatorTuning, model=None, seed: int = 1,
         # factors on the nominal values with relative stds; the sensor turns in degrees
         "parameters": {k: ((math.degrees(v), math.degrees(s)) if k in ANGLE_PARAMETERS else
                            (v / (est.model.P[PARAMETER_COLUMNS[k][0]]
-                                 if k in PARAMETER_COLUMNS else 1.0), s / v))
+                                 if k in PARAMETER_COLUMNS and k not in RATIO_PARAMETERS
+                                 else 1.0), s / v))
                        for k, (v, s) in est.parameter_estimates().items()},
         "cycle_ms": 1e3 * wall / max(1, len(rows)),
         "updates": est.counters.updates,
@@ -359,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
               f"RT x{r['realtime_factor']:.2f} (predict {r['predict_share']:.0%}, "
               f"{r['cycle_ms']:.2f} ms/cycle) | "
               + " ".join(f"{k.removeprefix('sensor_')[:7]} {v:.2f}+-{s:.2f} deg"
-                         if k in ANGLE_PARAMETERS else f"{k[:4]} x{v:.3f}+-{s:.1%}"
+                         if k in ANGLE_PARAMETERS else f"{SHORT.get(k, k)} x{v:.3f}+-{s:.1%}"
                          for k, (v, s) in r["parameters"].items()),
               flush=True)
     if args.loop:
