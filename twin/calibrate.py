@@ -229,7 +229,7 @@ def high_band_power_ratio(measured: np.ndarray, model: np.ndarray, sample_rate_h
     over that of ``model`` (both (m, 4)), divided by the ratio of their whole powers (so
     that a gain cancels); NaN for a channel without samples. 1 when the samples are read as
     the twin reads its model, below 1 behind an anti-alias low-pass, which takes out what the
-    model puts near Nyquist (README, Known limits, "Anti-aliased accelerometers")."""
+    model puts near Nyquist (docs/known-limits.md, "Anti-aliased accelerometers")."""
     out = {}
     for j, ch in enumerate(ACCEL_CHANNELS):
         ok = np.isfinite(measured[:, j]) & np.isfinite(model[:, j])

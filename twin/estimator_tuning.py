@@ -109,10 +109,10 @@ class EstimatorTuning:
     (``TwinLoop``, ``samples_wanted``), which halves the per-cycle work (update, outputs, the
     loop's Python) against the data; the points' propagation, the most of it, costs the
     same per sample. 1: never. A factor, so that shorter cycles asked for (1 ms ones in
-    rattle, README) stay short relative to what was asked. The windows given in seconds
+    rattle, docs/known-limits.md) stay short relative to what was asked. The windows given in seconds
     (``MISMATCH_WINDOW_S``, ``slow_drift_window_s``) are counted in cycles of
     ``update_every_samples``, so on long cycles they span twice their time; the benches
-    (README) were measured so."""
+    (docs/bench_mismatch.md) were measured so."""
     long_cycle_min_rpm: float = 2500.0
     """Below this speed the cycles stay short: on 20 ms cycles at 300 rpm with K_b x1.2 the
     filter read ``ok`` while more than 2 sigma off 62-78 % of the time (0 % on 10 ms cycles),

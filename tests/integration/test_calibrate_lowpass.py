@@ -2,7 +2,7 @@
 
 The twin compares its model's accelerations at the sample instants with the samples, and the
 model puts much of its power near and above Nyquist; an acquisition's anti-alias filter takes
-that out, which no fitted constant can stand for (README, Known limits, "Anti-aliased
+that out, which no fitted constant can stand for (docs/known-limits.md, "Anti-aliased
 accelerometers"). The fit's report measures the samples' power near Nyquist against the
 fitted model's and warns when it is missing, instead of leaving a bad fit unexplained."""
 

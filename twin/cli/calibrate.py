@@ -188,7 +188,7 @@ def _print_summary(args: argparse.Namespace, drive, result, fig: str | None, pri
         print(f"  warning: above {HIGH_BAND_SHARE * result.sample_rate_hz:.0f} Hz the samples "
               f"hold {shares} of the share of power the fitted model puts there: they look "
               "low-passed (an anti-alias filter?), and the twin models unfiltered samples "
-              "(README, Known limits, \"Anti-aliased accelerometers\")")
+              "(docs/known-limits.md, \"Anti-aliased accelerometers\")")
     if check is not None:
         verdict = "passed" if check["passed"] else "FAILED"
         print(f"  check {verdict}: the fitted twin finds {check['clearance_m'] * 1e6:.2f} +/- "
