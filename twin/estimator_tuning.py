@@ -109,8 +109,8 @@ class EstimatorTuning:
     (``TwinLoop``, ``samples_wanted``), which halves the per-cycle work (update, outputs, the
     loop's Python) against the data; the points' propagation, the most of it, costs the
     same per sample. 1: never. A factor, so that shorter cycles asked for (1 ms ones in
-    rattle, docs/known-limits.md) stay short relative to what was asked. The windows given in seconds
-    (``MISMATCH_WINDOW_S``, ``slow_drift_window_s``) are counted in cycles of
+    rattle, docs/known-limits.md) stay short relative to what was asked. The windows given
+    in seconds (``MISMATCH_WINDOW_S``, ``slow_drift_window_s``) are counted in cycles of
     ``update_every_samples``, so on long cycles they span twice their time; the benches
     (docs/bench_mismatch.md) were measured so."""
     long_cycle_min_rpm: float = 2500.0
