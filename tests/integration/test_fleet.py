@@ -116,6 +116,12 @@ def test_schema_file_is_the_one_the_code_checks_against():
      "no such file"),
     ('[zenoh]\nconfig = "missing.json5"\n[[asset]]\nname = "a"\n', "no such file"),
     ('[zenoh\n', "not valid TOML"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\n[asset.tuning]\n'
+     'update_every_sample = 50\n', "asset.0.tuning: unknown estimator setting"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\n[asset.tuning]\n'
+     'update_every_samples = 0\n', "asset.0.tuning: update_every_samples must be a positive"),
+    ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\nestimator = "none"\n'
+     '[asset.tuning]\nsigma_points = "merwe"\n', "asset.0.tuning: settings of the UKF"),
     ('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[supervisor]\nbackoff_initial_s = 5\n'
      'backoff_max_s = 1\n[[asset]]\nname = "a"\n', "backoff_max_s"),
 ])
@@ -153,6 +159,36 @@ def test_fleet_file_defaults_and_paths(tmp_path):
     assert a1.prefix == "gearbox/a1" and a1.directory == tmp_path / "out" / "a1"
     assert a2.parameters == str(tmp_path / "cal" / "a2.json")
     assert fleet.zenoh.args() == ["--connect", "tcp/127.0.0.1:7447", "--mode", "client"]
+
+
+def test_an_assets_tuning_is_merged_over_the_defaults_and_passed_to_its_twin(tmp_path):
+    from twin.cli.fleet import twin_command
+
+    path = tmp_path / "f.toml"
+    path.write_text('[zenoh]\nconnect=["tcp/127.0.0.1:7447"]\n'
+                    '[defaults.tuning]\naccel_noise_std_m_per_s2 = 0.5\n'
+                    'update_every_samples = 50\n'
+                    '[[asset]]\nname="a1"\n'
+                    '[[asset]]\nname="a2"\n[asset.tuning]\nupdate_every_samples = 20\n'
+                    'sensor_gain = "estimate"\n'
+                    '[[asset]]\nname="a3"\nestimator="none"\n')
+    a1, a2, a3 = load_fleet(path).assets
+    assert a1.tuning == ("update_every_samples=50", "accel_noise_std_m_per_s2=0.5")
+    assert set(a2.tuning) == {"update_every_samples=20", "accel_noise_std_m_per_s2=0.5",
+                              "sensor_gain=estimate"}
+    assert a3.tuning == ()  # the defaults' settings are the UKF assets'
+    cmd = twin_command(a2, load_fleet(path), "stamp")
+    passed = [cmd[k + 1] for k, arg in enumerate(cmd) if arg == "--tuning"]
+    assert set(passed) == set(a2.tuning)
+    # and twin run takes them as given (the same parser and checks)
+    from twin.cli import build_parser
+    from twin.cli.common import load_tuning
+
+    args = build_parser(only="run").parse_args(["run", *sum((["--tuning", p] for p in passed),
+                                                            [])])
+    tu = load_tuning(args)
+    assert (tu.update_every_samples, tu.accel_noise_std_m_per_s2, tu.sensor_gain) == (
+        20, 0.5, "estimate")
 
 
 def test_a_missing_or_odd_fleet_path_is_one_line(tmp_path, capsys):

@@ -65,6 +65,8 @@ def twin_command(asset: AssetConfig, fleet: FleetConfig, stamp: str) -> list[str
         cmd += ["--mcap", str(asset.directory / f"{stem}.mcap")]
     if asset.rrd:
         cmd += ["--rrd", str(asset.directory / f"{stem}.rrd")]
+    for item in asset.tuning:
+        cmd += ["--tuning", item]
     return cmd + list(asset.extra_args)
 
 

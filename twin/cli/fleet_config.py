@@ -114,6 +114,13 @@ FLEET_SCHEMA: dict[str, Any] = {
                 "stale_after_s": {"type": "number", "exclusiveMinimum": 0.01,
                                   "maximum": 3600,
                                   "description": "as twin run --stale-after-s"},
+                "tuning": {"type": "object",
+                           "additionalProperties": {"type": ["string", "number", "boolean",
+                                                             "array"]},
+                           "description": "settings of the UKF virtual sensor, as twin run "
+                                          "--tuning NAME=VALUE (fields of "
+                                          "twin.estimator_tuning.EstimatorTuning); an "
+                                          "asset's table is merged over the defaults'"},
                 "extra_args": {"type": "array", "items": {"type": "string"},
                                "description": "more `twin run` arguments, e.g. "
                                               "[\"--split-s\", \"600\"]"},
@@ -167,6 +174,8 @@ class AssetConfig:
     rrd: bool = False
     state_rate_hz: float = 100.0
     stale_after_s: float = 1.0
+    tuning: tuple[str, ...] = ()
+    """``NAME=VALUE`` settings of the virtual sensor, checked when the file is read."""
     extra_args: tuple[str, ...] = ()
 
     @property
@@ -194,6 +203,18 @@ def _where(error) -> str:
 def _resolve(base: Path, value: str) -> Path:
     p = Path(value).expanduser()
     return p if p.is_absolute() else (base / p)
+
+
+def _tuning(path: Path, i: int, settings: dict[str, Any]) -> tuple[str, ...]:
+    """An asset's virtual-sensor settings as ``--tuning`` texts, checked now: a bad one is a
+    fleet file error, not a twin that fails to start again and again."""
+    from twin.estimator_tuning_overrides import tuning_assignments, tuning_changes, tuning_with
+    from twin.params import ParameterError
+
+    try:
+        return tuple(tuning_assignments(tuning_changes(tuning_with(settings))))
+    except ParameterError as exc:
+        raise FleetConfigError(f"{path}: asset.{i}.tuning: {exc}") from None
 
 
 def parse_fleet(data: dict[str, Any], path: Path) -> FleetConfig:
@@ -237,12 +258,20 @@ def parse_fleet(data: dict[str, Any], path: Path) -> FleetConfig:
                 raise FleetConfigError(f"{path}: asset.{i}.parameters: no such file "
                                        f"{resolved}")
             params = str(resolved)
+        if merged.get("estimator", "ukf") == "ukf":
+            tuning = _tuning(path, i, {**defaults.get("tuning", {}), **entry.get("tuning", {})})
+        elif entry.get("tuning"):  # the defaults' settings are for the UKF assets
+            raise FleetConfigError(f"{path}: asset.{i}.tuning: settings of the UKF virtual "
+                                   "sensor, but this asset's estimator is "
+                                   f"{merged['estimator']!r}")
+        else:
+            tuning = ()
         assets.append(AssetConfig(
             name=name, parameters=params, estimator=merged.get("estimator", "ukf"),
             out_dir=_resolve(base, merged.get("out_dir", "fleet-logs")),
             mcap=merged.get("mcap", True), rrd=merged.get("rrd", False),
             state_rate_hz=float(merged.get("state_rate_hz", 100.0)),
-            stale_after_s=float(merged.get("stale_after_s", 1.0)),
+            stale_after_s=float(merged.get("stale_after_s", 1.0)), tuning=tuning,
             extra_args=tuple(merged.get("extra_args", ()))))
     return FleetConfig(path=path, assets=tuple(assets), zenoh=zenoh, supervisor=supervisor)
 
