@@ -64,6 +64,39 @@ def test_a_wrong_setting_is_one_line_naming_it(items, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("name, value", [
+    ("position_scale_m", "1e12"), ("initial_position_std_m", "1e12"),
+    ("process_accel_std_m_per_s2", "1e12"),  # each made one cycle run for minutes
+    ("clearance_prior_std_m", "1e-3"), ("hertz_constant_ln_std", "1e12"),  # overflowed
+    ("sensor_turn_gear_std_rad", "2"), ("mesh_damping_walk_per_sqrt_s", "5"),
+])
+def test_absurd_settings_that_broke_the_filter_are_refused(name, value):
+    with pytest.raises(ParameterError, match=f"^{name} = .* is out of range"):
+        tuning_with({name: value})
+
+
+def test_the_largest_settings_allowed_still_make_a_filter():
+    """At their upper bounds the settings that used to break the arithmetic start a filter
+    whose first cycle is finite."""
+    import numpy as np
+
+    from twin.drives import Drive
+    from twin.estimator import VirtualSensor
+    from twin.estimator_tuning_checks import UPPER_BOUNDS
+    from twin.params import song2025
+    from twin.simulation import segment_table
+
+    p = song2025()
+    segs, _ = segment_table(Drive.from_params(p, speed_rpm=3500.0), 0.0, 100, 1e-4, 0.0)
+    for name in ("position_scale_m", "initial_position_std_m", "process_accel_std_m_per_s2",
+                 "initial_velocity_std_m_per_s", "max_position_std_m"):
+        tu = tuning_with({name: UPPER_BOUNDS[name]})
+        vs = VirtualSensor.from_params(p, p.loads.input_torque_mean_Nm,
+                                       p.loads.load_torque_mean_Nm, tuning=tu)
+        out = vs.process(segs, np.arange(1, 101) * 100_000, np.zeros((100, 4)))
+        assert np.isfinite(out.estimate.bearing_clearance_std_m), name
+
+
 def test_a_later_assignment_wins():
     assert tuning_with(parse_assignments(["update_every_samples=20",
                                           "update_every_samples=40"])).update_every_samples == 40
