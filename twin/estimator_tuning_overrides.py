@@ -105,11 +105,11 @@ def tuning_changes(tuning: EstimatorTuning) -> dict[str, object]:
     return out
 
 
-def tuning_assignments(changes: Mapping[str, object]) -> list[str]:
-    """``NAME=VALUE`` texts that :func:`parse_assignments` and :func:`tuning_with` turn back
-    into ``changes`` (as :func:`tuning_changes` gives them)."""
+def tuning_assignments(tuning: EstimatorTuning) -> list[str]:
+    """``NAME=VALUE`` texts of the settings that differ from the defaults, which
+    :func:`parse_assignments` and :func:`tuning_with` turn back into ``tuning``."""
     out = []
-    for name, v in changes.items():
+    for name, v in tuning_changes(tuning).items():
         if isinstance(v, bool):
             text = "true" if v else "false"
         elif isinstance(v, list | tuple):

@@ -100,13 +100,13 @@ def replay_task(path: str, options: dict) -> dict:
 def _options(args: argparse.Namespace) -> dict:
     """The options each task gets: plain data, and the tuning as ``NAME=VALUE`` texts (read
     and checked here, once, so that a worker elsewhere needs no --tuning-file)."""
-    from twin.estimator_tuning_overrides import tuning_assignments, tuning_changes
+    from twin.estimator_tuning_overrides import tuning_assignments
 
     from .common import load_tuning
 
     out = {name: getattr(args, name, None) for name, _flag in _PASSED_OPTIONS}
     tuning = load_tuning(args)
-    out["tuning"] = [] if tuning is None else tuning_assignments(tuning_changes(tuning))
+    out["tuning"] = [] if tuning is None else tuning_assignments(tuning)
     return out
 
 

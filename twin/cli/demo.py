@@ -19,7 +19,15 @@ from pathlib import Path
 from . import CliError
 from .common import add_sensor_corrections_arg, add_tuning_args, check_output_dir, load_tuning
 from .common import speedup as speedup_type
-from .live import LiveSession, StatusLine, StopFlag, fmt_um, run_live, setup_logging
+from .live import (
+    LiveSession,
+    StatusLine,
+    StopFlag,
+    check_tuning_applies,
+    fmt_um,
+    run_live,
+    setup_logging,
+)
 from .summary import summary_dict
 
 DEFAULT_RECORDING = "constant_1000rpm_10um.mcap"
@@ -95,9 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from bridges import zenoh_io as bz
 
     setup_logging(args.verbose)
-    if load_tuning(args) is not None and args.estimator != "ukf":  # before the plant starts
-        raise CliError("--tuning and --tuning-file set the UKF virtual sensor; they do not "
-                       f"apply to --estimator {args.estimator}")
+    check_tuning_applies(load_tuning(args), args.estimator)  # before the plant starts
     recording = find_recording(args.recording or DEFAULT_RECORDING)
     where = ", ".join(str(d) for d in recordings_dirs())
     if recording is None and args.recording is not None:

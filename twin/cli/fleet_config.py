@@ -208,11 +208,11 @@ def _resolve(base: Path, value: str) -> Path:
 def _tuning(path: Path, i: int, settings: dict[str, Any]) -> tuple[str, ...]:
     """An asset's virtual-sensor settings as ``--tuning`` texts, checked now: a bad one is a
     fleet file error, not a twin that fails to start again and again."""
-    from twin.estimator_tuning_overrides import tuning_assignments, tuning_changes, tuning_with
+    from twin.estimator_tuning_overrides import tuning_assignments, tuning_with
     from twin.params import ParameterError
 
     try:
-        return tuple(tuning_assignments(tuning_changes(tuning_with(settings))))
+        return tuple(tuning_assignments(tuning_with(settings)))
     except ParameterError as exc:
         raise FleetConfigError(f"{path}: asset.{i}.tuning: {exc}") from None
 

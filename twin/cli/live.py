@@ -86,15 +86,20 @@ def add_loop_args(p: argparse.ArgumentParser) -> None:
 # --------------------------------------------------------------------------- tracker and sinks
 
 
+def check_tuning_applies(tuning, estimator: str) -> None:
+    """Settings of the virtual sensor (``--tuning``) with the open-loop model: a CliError."""
+    if tuning is not None and estimator != "ukf":
+        raise CliError("--tuning and --tuning-file set the UKF virtual sensor; they do not "
+                       f"apply to --estimator {estimator}")
+
+
 def make_tracker(params: SystemParams, estimator: str, tuning=None):
     """The UKF virtual sensor (or the open-loop model) started at the nominal loads;
     ``tuning``: the UKF's :class:`twin.estimator_tuning.EstimatorTuning` (None: defaults)."""
     from twin.model import build_model
     from twin.simulation import static_equilibrium
 
-    if tuning is not None and estimator != "ukf":
-        raise CliError("--tuning and --tuning-file set the UKF virtual sensor; they do not "
-                       f"apply to --estimator {estimator}")
+    check_tuning_applies(tuning, estimator)
     lo = params.loads
     model = build_model(params)
     if estimator == "ukf":

@@ -14,7 +14,6 @@ from .common import (
     OPTIONS,
     bounded_float,
     check_output_path,
-    load_tuning,
     non_negative_float,
     print_json,
 )
@@ -87,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     summary, loop = run_live(args, ready=ready, stop=stop)
     d = summary_dict(summary, live=True)
     d["sinks"] = sinks_report(loop.sinks)  # written files, samples shed by reason
-    tuning = load_tuning(args)
+    tuning = getattr(loop.tracker, "tuning", None)  # what --tuning made (None: open loop)
     d["tuning"] = {} if tuning is None else tuning_changes(tuning)
     if args.json:
         print_json(d)

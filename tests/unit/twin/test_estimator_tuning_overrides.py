@@ -119,7 +119,7 @@ def test_the_texts_a_batch_passes_on_give_the_same_settings(changes):
     """A batch hands its workers ``NAME=VALUE`` texts: they must rebuild the settings exactly
     (floats by repr, bools as words, the restart starts as pairs)."""
     tu = tuning_with(changes)
-    again = tuning_with(parse_assignments(tuning_assignments(tuning_changes(tu))))
+    again = tuning_with(parse_assignments(tuning_assignments(tu)))
     assert again == tu
     for name, v in tuning_changes(tu).items():
         assert not (isinstance(v, float) and math.isnan(v)), name
