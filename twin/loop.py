@@ -331,13 +331,11 @@ class TwinLoop(CountersView):
             if restart == "gap":
                 self._once("gap_reset", "a gap of more than %g s between blocks: tracker "
                            "resumed", self.cfg.max_gap_s)
-        if len(taken) > 1:  # each follows the last without a hole (Epoch.partners)
-            parts = [(times, rows)]
-            for more, _ in taken[1:]:
-                t2, r2, _ = block_rows(more, int(parts[-1][0][-1]), ep.period_ns)
-                parts.append((t2, r2))
-            times = np.concatenate([p[0] for p in parts])
-            rows = np.concatenate([p[1] for p in parts])
+        parts = [(times, rows)]
+        for more, _ in taken[1:]:  # each follows the last without a hole (Epoch.partners)
+            parts.append(block_rows(more, int(parts[-1][0][-1]), ep.period_ns)[:2])
+        if len(parts) > 1:
+            times, rows = (np.concatenate(c) for c in zip(*parts, strict=True))
         self.counters.gap_samples += n_gap
         segs = ep.inputs.segments(ep.t_int_ns, times)
         self._take_output(self.tracker.process(segs, times, rows))
