@@ -120,3 +120,12 @@ def test_quick_study_writes_report_figures_and_summary(tmp_path, capsys):
     # the replay: about 2 um of clearance per 1 % of K_b; the linearised fit agrees
     assert 0.5 < ch["clearance_bias_um_per_pct_hertz_alone"] < 4.0
     assert "wrote REPORT.md" in capsys.readouterr().out
+
+
+def test_quick_study_json_equals_the_summary_file(tmp_path, capsys):
+    # the full study's 6000 rpm bounds are infinite (chaos): null in both, not a failure at
+    # the very end (tests/unit/twin/test_json_values.py)
+    out = tmp_path / "id"
+    assert main(["study", "identifiability", "--out", str(out), "--quick", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == json.loads((out / "summary.json").read_text())

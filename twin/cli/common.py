@@ -11,8 +11,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
-
+from twin.json_values import jsonable
 from twin.limits import MAX_SPEED_RPM
 
 from . import CliError
@@ -234,20 +233,7 @@ class Progress:
         self(1.0)
 
 
-def to_jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+to_jsonable = jsonable  # the name the commands import
 
 
 def print_json(obj) -> None:

@@ -10,13 +10,11 @@ stiffnesses the paper leaves open.
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Iterable
 from pathlib import Path
 
-import numpy as np
-
+from twin.json_values import jsonable
 from twin.params import SystemParams
 
 from .analysis import Runner, StudyConfig
@@ -129,24 +127,7 @@ def run_paper_study(out_dir: str | Path, only: Iterable[str] | None = None,
     summary = {k: summary[k] for k in SUMMARY_KEYS if k in summary}
     write_report(summary, out / "REPORT.md")
     with open(out / "summary.json", "w", encoding="utf-8") as fh:
-        json.dump(_jsonable(summary), fh, indent=2, allow_nan=False)
+        json.dump(jsonable(summary), fh, indent=2, allow_nan=False)
     if progress is not None:
         progress(1.0)
     return summary
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj

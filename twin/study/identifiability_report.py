@@ -4,13 +4,13 @@ summary.json (the keys are in :mod:`twin.study.identifiability_summary`)."""
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from twin.json_values import jsonable
 from twin.params import SystemParams
 
 from .identifiability import (
@@ -115,7 +115,7 @@ def run_identifiability_study(out_dir: str | Path, params: SystemParams, *,
     }
     summary["run_time_s"] = time.perf_counter() - t0
     with open(out / "summary.json", "w", encoding="utf-8") as fh:
-        json.dump(_jsonable(summary), fh, indent=1, allow_nan=False)
+        json.dump(jsonable(summary), fh, indent=1, allow_nan=False)
     from .identifiability_text import write_report
 
     write_report(out / "REPORT.md", summary, SUMMARY_KEYS)
@@ -143,18 +143,3 @@ def _findings(conditions: dict, combined: dict) -> dict:
         "sensor_faults_identifiable_at_reference": {
             n: conditions[REFERENCE_CONDITION]["verdict"][n] for n in sensor},
     }
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
