@@ -36,6 +36,12 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .calibration_knobs import Knob, SensorMap, apply_physical, reported_value
+from .calibration_quality import (
+    channel_rms,
+    explained_share,
+    high_band_power_ratio,
+    model_follows,
+)
 from .integrate import run_segments
 from .loop import LoopConfig, TwinLoop
 from .model import (
@@ -188,8 +194,16 @@ class CalibrationResult:
     def summary(self) -> dict:
         """What ``twin calibrate --json`` prints."""
         return {"fitted": self.fitted, "residual_rms_m_per_s2": self.residual_rms_m_per_s2,
+                "explained_share": explained_share(self.residual_rms_m_per_s2,
+                                                   self.measured_rms_m_per_s2),
                 "log_likelihood": self.log_likelihood, "iterations": self.iterations,
                 "wall_s": self.wall_s}
+
+    @property
+    def follows_drive(self) -> bool:
+        """Whether the fitted model explains at least ``MIN_EXPLAINED_SHARE`` of every
+        channel's power; if not, its std are reported as unknown (inf)."""
+        return model_follows(self.residual_rms_m_per_s2, self.measured_rms_m_per_s2)
 
     def high_band_power_ratio(self) -> dict[str, float]:
         """:func:`high_band_power_ratio` of the samples and the fitted model's."""
@@ -210,44 +224,6 @@ class CalibrationResult:
                         for b in range(n_bands)]
                 out[f"{ch}_{label}_m_per_s2"] = [float(f"{v:.4g}") for v in band]
         return out
-
-
-HIGH_BAND_SHARE = 0.4
-"""Lower edge, as a share of the sample rate, of the band up to Nyquist in which
-``high_band_power_ratio`` compares the samples with the fitted model."""
-LOWPASS_SUSPECT_RATIO = 0.9
-"""Below this ratio on any channel ``twin calibrate`` warns that the samples look low-passed.
-Measured on the simulated plant (1 s at 1000, 2000 and 3500 rpm, against its own unfiltered
-samples): a fourth-order Butterworth at 3 kHz reads 0.03-0.14, at 4 kHz 0.20-0.51, at
-4.9 kHz 0.51-0.81; white noise of 0.1 and 1 m/s^2, a gain of 0.9 or a 100 us delay
-0.998-1.002."""
-
-
-def high_band_power_ratio(measured: np.ndarray, model: np.ndarray, sample_rate_hz: float
-                          ) -> dict[str, float]:
-    """Per channel, the power of ``measured`` above ``HIGH_BAND_SHARE`` times the sample rate
-    over that of ``model`` (both (m, 4)), divided by the ratio of their whole powers (so
-    that a gain cancels); NaN for a channel without samples. 1 when the samples are read as
-    the twin reads its model, below 1 behind an anti-alias low-pass, which takes out what the
-    model puts near Nyquist (docs/known-limits.md, "Anti-aliased accelerometers")."""
-    out = {}
-    for j, ch in enumerate(ACCEL_CHANNELS):
-        ok = np.isfinite(measured[:, j]) & np.isfinite(model[:, j])
-        if ok.mean() < 0.9:
-            out[ch] = float("nan")
-            continue
-        powers = []
-        for x in (measured[ok, j], model[ok, j]):
-            f, a = amplitude_spectrum(x, sample_rate_hz)
-            top = f >= HIGH_BAND_SHARE * sample_rate_hz
-            powers.append((float(a[top] @ a[top]), float(a @ a)))
-        (mt, ma), (dt, da) = powers
-        out[ch] = (mt / dt) / (ma / da) if min(mt, ma, dt, da) > 0.0 else float("nan")
-    return out
-
-
-def _rms(x: np.ndarray) -> dict[str, float]:
-    return {ch: float(np.sqrt(np.nanmean(x[:, j] ** 2))) for j, ch in enumerate(ACCEL_CHANNELS)}
 
 
 class _Objective:
@@ -404,6 +380,11 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
     # when the model leaves structure (lines, colour) in the residual
     cov = cov_hac if np.trace(cov_hac) > np.trace(cov_white) else cov_white
     std = np.sqrt(np.maximum(np.diag(cov_white), np.diag(cov_hac)))
+    residual_rms = channel_rms(np.where(obj.mask, res, np.nan))
+    measured = np.where(obj.mask, obj.measured, np.nan)
+    measured_rms = channel_rms(measured - np.nanmean(measured, axis=0))
+    if not model_follows(residual_rms, measured_rms):
+        std = np.full_like(std, np.inf)  # not known (null in JSON): see MIN_EXPLAINED_SHARE
     fitted: dict[str, dict[str, float]] = {}
     for k, x, sx in zip(knobs, sol.x, std, strict=True):
         v, sv = reported_value(base, k, float(x), float(sx))
@@ -419,12 +400,10 @@ def calibrate(drive: DriveData, base: SystemParams, clearance_m: float, knobs: l
         nj = int(obj.mask[:, j].sum())
         vj = float(np.sum(res[:, j] ** 2)) / max(1, nj)
         ll += -0.5 * nj * (math.log(2.0 * math.pi * max(vj, 1e-300)) + 1.0)
-    measured = np.where(obj.mask, obj.measured, np.nan)
     return CalibrationResult(
         knobs=knobs, coords=sol.x, cov=cov, params=params, fitted=fitted,
-        residual_rms_m_per_s2=_rms(np.where(obj.mask, res, np.nan)),
-        measured_rms_m_per_s2=_rms(measured - np.nanmean(measured, axis=0)),
-        nominal_residual_rms_m_per_s2=_rms(np.where(obj.mask, nominal, np.nan)),
+        residual_rms_m_per_s2=residual_rms, measured_rms_m_per_s2=measured_rms,
+        nominal_residual_rms_m_per_s2=channel_rms(np.where(obj.mask, nominal, np.nan)),
         log_likelihood=ll, iterations=int(sol.njev or sol.nfev), evaluations=obj.evaluations,
         wall_s=time.perf_counter() - wall0, status=str(sol.message), residual=res,
         measured=obj.measured, sample_rate_hz=1.0 / drive.sample_period_s, sensor=sensor,

@@ -65,6 +65,7 @@ def test_the_hertz_constant_is_recovered_within_its_two_sigma(fitted):
     # with the right parameters what is left is the sensor's white noise
     for ch, rms in summary["residual_rms_m_per_s2"].items():
         assert 0.8 * NOISE < rms < 2.0 * NOISE, (ch, rms)
+    assert all(v > 0.9999 for v in summary["explained_share"].values())
     assert summary["iterations"] >= 1 and summary["wall_s"] > 0
     assert math.isfinite(summary["log_likelihood"])
     # the fitted twin, replayed over the drive, finds the known clearance
@@ -175,3 +176,27 @@ def test_without_fit_the_offsets_are_fitted_too(tmp_path, capsys):
         assert abs(fitted[f"sensor.bias.{ch}"]["value"] - b) < 0.1 * NOISE, ch
     assert abs(fitted["bearing.hertz_constant"]["value"] / TRUE_KB - 1.0) < 0.01
     assert summary["check"]["passed"]
+
+
+def test_a_model_that_does_not_follow_the_drive_reports_no_std(tmp_path, capsys):
+    """At 6000 rpm the teeth rattle and the plant does not repeat: the open-loop model cannot
+    follow it, its residual exceeds the signal, and the delta method's std (K_b +/- 1e-19 %
+    once) means nothing. The fit says so: std null, the share explained, a warning."""
+    drive = tmp_path / "rattle.mcap"
+    assert main(["record", "--profile", "constant", "--speed-rpm", "6000", "--duration-s", "1",
+                 "--bearing-clearance-um", "10", "--seed", "3", "--out", str(drive),
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "params.json"
+    base = ["calibrate", str(drive), "--known-clearance-um", "10", "--out", str(out),
+            "--fit", "bearing.hertz_constant", "--no-figure", "--no-check"]
+    assert main(base + ["--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["fitted"]["bearing.hertz_constant"]["std"] is None
+    assert all(v < 0.5 for v in summary["explained_share"].values())
+    record = json.loads((tmp_path / "params.calibration.json").read_text())
+    assert record["fitted"]["bearing.hertz_constant"]["std"] is None
+    assert main(base) == 0
+    text = capsys.readouterr().out
+    assert "does not follow this drive" in text and "(std not known)" in text
+    assert "low-passed" not in text  # the spectrum of a model that misses says nothing

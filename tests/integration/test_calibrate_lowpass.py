@@ -15,7 +15,7 @@ import json
 import numpy as np
 import pytest
 
-from twin.calibrate import LOWPASS_SUSPECT_RATIO, high_band_power_ratio
+from twin.calibration_quality import LOWPASS_SUSPECT_RATIO, high_band_power_ratio
 from twin.cli import main
 from twin.drives import Drive
 from twin.params import song2025

@@ -19,6 +19,7 @@ import warnings
 from twin.calibration_knobs import DEFAULT_FIT, GROUPS, KNOBS, from_study, resolve
 from twin.estimator_tuning import EstimatorTuning
 from twin.estimator_tuning_overrides import tuning_changes
+from twin.json_values import jsonable
 from twin.params import load_parameters
 
 from . import CliError
@@ -153,7 +154,7 @@ def check_fit(drive_path: str, params_path: str, clearance_m: float,
 
 def _write_record(out: str, record: dict) -> None:
     with open(record_path(out), "w", encoding="utf-8") as fh:
-        json.dump(record, fh, indent=2, sort_keys=True, allow_nan=False)
+        json.dump(jsonable(record), fh, indent=2, sort_keys=True, allow_nan=False)
         fh.write("\n")
 
 
@@ -164,6 +165,9 @@ def _print_summary(args: argparse.Namespace, drive, result, fig: str | None, pri
           f"{args.known_clearance_um:g} um; {result.iterations} iterations, "
           f"{result.evaluations} model runs, {result.wall_s:.1f} s ({result.status})")
     for name, f in result.fitted.items():
+        if not math.isfinite(f["std"]):
+            print(f"  {name} = {f['value']:.6g} {f['unit']} (std not known)")
+            continue
         rel = f" ({f['std'] / abs(f['value']) * 100:.2g} %)" if f["value"] else ""
         print(f"  {name} = {f['value']:.6g} +/- {f['std']:.3g} {f['unit']}{rel}")
     rms = ", ".join(f"{c} {v:.3g}" for c, v in result.residual_rms_m_per_s2.items())
@@ -173,17 +177,23 @@ def _print_summary(args: argparse.Namespace, drive, result, fig: str | None, pri
         print(f"  sensor corrections: recorded as sensor_corrections in {record_path(args.out)}"
               f"; twin run/replay/demo --parameters {args.out} undo them on the samples")
     print(f"  wrote {args.out}, {record_path(args.out)}" + (f" and {fig}" if fig else ""))
-    if not all(math.isfinite(f["std"]) for f in result.fitted.values()):
+    if not result.follows_drive:
+        shares = ", ".join(f"{c} {v:.2f}" for c, v in result.summary()["explained_share"].items())
+        print(f"  warning: the fitted model does not follow this drive (share of each channel's "
+              f"power it explains: {shares}; good fits 0.9999+), so its values mean nothing "
+              "and their std is not known: the teeth separate and rattle at this speed or "
+              "load? Commission at a moderate speed and load (docs/known-limits.md)")
+    elif not all(math.isfinite(f["std"]) for f in result.fitted.values()):
         print("  warning: some parameters are not identifiable from this drive (std not finite)")
     if prior is not None and not result.sensor:
         print(f"  warning: the sensor corrections beside --parameters {args.parameters} "
               f"({prior.describe()}) are not carried into {args.out}: the fit reads the raw "
               "drive; fit the sensor.* knobs again with the others")
-    from twin.calibrate import HIGH_BAND_SHARE, LOWPASS_SUSPECT_RATIO
+    from twin.calibration_quality import HIGH_BAND_SHARE, LOWPASS_SUSPECT_RATIO
 
     ratios = result.high_band_power_ratio()
     low = {c: r for c, r in ratios.items() if r < LOWPASS_SUSPECT_RATIO}  # NaN: never
-    if low:
+    if low and result.follows_drive:  # a model that misses the drive misses its spectrum too
         shares = ", ".join(f"{c} {r:.0%}" for c, r in low.items())
         print(f"  warning: above {HIGH_BAND_SHARE * result.sample_rate_hz:.0f} Hz the samples "
               f"hold {shares} of the share of power the fitted model puts there: they look "
