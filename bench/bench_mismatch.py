@@ -26,6 +26,7 @@ plant's sensor model flags on ``twin record``; without them they are listed as p
     python bench/bench_mismatch.py --jobs 2 --json bench_mismatch.json
     python bench/bench_mismatch.py --jobs 2 --uncalibrated-only   # no twin calibrate
     python bench/bench_mismatch.py --jobs 2 --uncalibrated-only --other-values  # 27 more
+    python bench/bench_mismatch.py --jobs 2 --uncalibrated-only --more-values   # 22 more
     python bench/bench_mismatch.py --jobs 2 --markdown docs/bench_mismatch.md \
         --figure docs/bench_mismatch.png   # the table and a figure, as in docs/
 """
@@ -171,6 +172,33 @@ def other_cases() -> list[Case]:
     c.append(Case("STE amplitude x0.6", [f"gears.ste_amplitude_m={EA * 0.6:.6g}"]))
     c.append(Case("load steps, K_b x1.15", [_kb(1.15)], profile="steps"))
     c.append(Case("K_b x0.85, 1500 rpm", [_kb(0.85)], speed_rpm=1500.0))
+    return c
+
+
+def more_cases() -> list[Case]:
+    """A third set (``--more-values``), named by neither the issue nor the lists above:
+    parameters past their priors' 1-sigma, the quietest and noisiest sensors, the smallest and
+    largest clearances, the speeds between the others, sensor faults larger than the prior
+    allows, combinations at other speeds."""
+    c = [Case(f"K_b x{f:g}", [_kb(f)]) for f in (0.6, 1.6)]
+    c += [Case(f"driven support x{f:g}", _support(f)) for f in (0.5, 1.6)]
+    c += [Case(f"noise {n:g}", noise=n) for n in (3.0, 0.03)]
+    c += [Case(f"clearance {u:g} um", clearance_um=u) for u in (3.0, 50.0)]
+    c += [Case(f"nothing, {r:g} rpm", speed_rpm=r) for r in (1200.0, 2500.0, 3000.0)]
+    c.append(Case("accel gain x1.1", sensor_flags=["--accel-gain", "1.1"]))
+    c.append(Case("accel axes rotated 5 deg", sensor_flags=["--accel-misalignment-deg", "5"]))
+    c.append(Case("accel half a sample late", sensor_flags=["--accel-delay-us", "50"]))
+    c.append(Case("STE amplitude x1.5", [f"gears.ste_amplitude_m={EA * 1.5:.6g}"]))
+    c.append(Case("K_b x1.3, 1000 rpm", [_kb(1.3)], speed_rpm=1000.0))
+    c.append(Case("gravity 10 deg off", ["loads.gravity_direction_deg=-80"]))
+    c.append(Case("eccentricity 5 um gear", ["gears.mass_eccentricity_gear_m=5e-06"]))
+    c.append(Case("run-up 2000-4000 rpm", speed_rpm=2000.0, profile="runup",
+                  to_speed_rpm=4000.0))
+    c.append(Case("load steps, 1500 rpm", speed_rpm=1500.0, profile="steps"))
+    c.append(Case("support x0.8, K_b x1.2, 2000 rpm", _support(0.8) + [_kb(1.2)],
+                  speed_rpm=2000.0))
+    c.append(Case("clearance 25 um, 2500 rpm, K_b x0.9", [_kb(0.9)], speed_rpm=2500.0,
+                  clearance_um=25.0))
     return c
 
 
@@ -413,8 +441,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="cases in parallel processes")
     ap.add_argument("--only", nargs="+", default=None, metavar="TEXT",
                     help="only cases whose name contains one of these")
-    ap.add_argument("--other-values", action="store_true",
-                    help="the 27 cases with values no issue names instead (other_cases)")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--other-values", action="store_true",
+                       help="the 27 cases with values no issue names instead (other_cases)")
+    which.add_argument("--more-values", action="store_true",
+                       help="22 more such cases instead (more_cases)")
     ap.add_argument("--fit", nargs="+", default=list(CALIBRATION_FIT), metavar="NAME",
                     help="what twin calibrate fits (default: the physical and sensor knobs)")
     ap.add_argument("--uncalibrated-only", action="store_true",
@@ -429,7 +460,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from yardstick import yardstick_line, yardstick_s
 
-    todo = [c for c in (other_cases() if args.other_values else cases())
+    listed = other_cases() if args.other_values else more_cases() if args.more_values else cases()
+    todo = [c for c in listed
             if c.quick or not args.quick]
     if args.only:
         todo = [c for c in todo if any(o in c.name for o in args.only)]

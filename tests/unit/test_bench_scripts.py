@@ -31,3 +31,15 @@ def test_a_benchmark_imports_and_has_a_main(script, monkeypatch):
     monkeypatch.setitem(sys.modules, spec.name, module)
     spec.loader.exec_module(module)  # the work runs under __main__ only
     assert callable(getattr(module, "main", None)) or script.stem == "yardstick"
+
+
+def test_each_mismatch_list_names_its_cases_once(monkeypatch):
+    # results are kept by case name: a repeated name would overwrite a row
+    monkeypatch.syspath_prepend(str(ROOT / "bench"))
+    import bench_mismatch as bm
+
+    for listed in (bm.cases(), bm.other_cases(), bm.more_cases()):
+        names = [c.name for c in listed]
+        assert len(names) == len(set(names)) > 0
+    issue = {c.name for c in bm.cases()}
+    assert not issue & ({c.name for c in bm.more_cases()} | {c.name for c in bm.other_cases()})
