@@ -257,3 +257,14 @@ def test_a_signal_stops_a_live_command_cleanly_with_128_plus_its_number(command,
         assert "twin run: stopped" in out
         with open(tmp_path / "twin.mcap", "rb") as f:  # finished: summary and footer written
             assert make_reader(f).get_summary() is not None
+
+
+def test_a_reader_that_leaves_the_pipe_gets_no_traceback(tmp_path):
+    # `twin inspect FILE --json | head`: the reader is gone before the summary is written
+    rec = Path(__file__).resolve().parents[2] / "recordings" / "constant_1000rpm_10um.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "inspect", str(rec), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 141, err
+    assert b"Traceback" not in err and b"BrokenPipe" not in err, err

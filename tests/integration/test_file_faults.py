@@ -277,3 +277,17 @@ def test_sigterm_during_a_split_replay_leaves_every_piece_finished(tmp_path):
     t_cut = got[-1][1]
     assert [x for x in got if x[1] < t_cut] == [x for x in want if x[1] < t_cut]
     shutil.rmtree(out)
+
+
+def test_a_cut_file_replays_with_its_warning_on_stderr_and_json_intact(tmp_path, capsys):
+    # the warning once went to stdout, ahead of --json's object, which no reader could parse
+    cut = tmp_path / "cut.mcap"
+    data = RECORDING.read_bytes()
+    cut.write_bytes(data[:len(data) * 3 // 5])
+    assert cli_main(["replay", str(cut), "--estimator", "none", "--json", "--no-progress"]) == 0
+    out, err = capsys.readouterr()
+    summary = json.loads(out)
+    (w,) = summary["warnings"]
+    assert "unfinished" in w and "recovered" in w
+    assert f"twin replay: warning: {w}" in err
+    assert 0 < summary["duration_s"] < 5.0 and summary["messages"]["rejected"] == 0

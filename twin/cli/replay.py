@@ -111,8 +111,8 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
             source = McapSource(paths[0] if len(paths) == 1 else paths)
         except (FileNotFoundError, NotMcapError) as exc:
             raise CliError(str(exc)) from None
-    for w in source.warnings:
-        print(f"twin replay: warning: {w}", flush=True)
+    for w in source.warnings:  # stderr: stdout may be --json's
+        print(f"twin replay: warning: {w}", file=sys.stderr, flush=True)
     t_first, t_last = source.time_range_ns()
     if t_first is None:
         raise CliError(f"{name} holds no drive (no speed, torque or accelerometer data)")
@@ -141,6 +141,7 @@ def replay_drive(args: argparse.Namespace, extra_sinks: tuple = ()) -> dict:
     d["estimator"] = args.estimator
     d["sensor_correction"] = None if correction is None else dataclasses.asdict(correction)
     d["tuning"] = {} if tuning is None else tuning_changes(tuning)
+    d["warnings"] = [str(w) for w in source.warnings]
     if stop.signum is not None:
         print(f"twin replay: stopped by signal {stop.signum}; the files are finished",
               file=sys.stderr)
