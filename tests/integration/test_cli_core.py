@@ -121,3 +121,16 @@ def test_help_lists_the_commands():
                           text=True, timeout=60)
     for name in ("tvms", "simulate", "record", "inspect", "study"):
         assert name in proc.stdout
+
+
+def test_tvms_warns_where_the_teeth_interfere(capsys):
+    # Eq. 27: nearer than L0 - 0.147 mm the dynamic half backlash of song2025 (50 um at L0)
+    # is negative, both flanks touch and the pair jams; the JSON stays clean on stdout
+    for l_mm, interferes in ((199.8, True), (199.86, False), (188.0, True)):
+        assert main(["tvms", "--json", "--center-distance-mm", str(l_mm)]) == 0
+        out, err = capsys.readouterr()
+        b = json.loads(out)["half_backlash_m"]
+        assert (b < 0.0) == interferes and ("interfere" in err) == interferes, (l_mm, b, err)
+    jam_mm = float(err.split("nearer than ")[1].split(" mm")[0])
+    g = song2025().gears
+    assert abs(mesh_state(g, center_distance_m=jam_mm * 1e-3).half_backlash_m) < 2e-8

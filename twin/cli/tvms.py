@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 import numpy as np
 
@@ -29,6 +30,15 @@ def add_parser(sub) -> None:
     add_parameters_arg(p)
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     p.add_argument("--plot", metavar="FILE.png", help="plot the TVMS over two mesh cycles")
+
+
+def _jam_distance_m(g) -> float:
+    """The centre distance at which the dynamic half backlash (Eq. 27) reaches zero."""
+    from scipy.optimize import brentq
+
+    rsum = g.base_radius_m("pinion") + g.base_radius_m("gear")
+    return brentq(lambda l: mesh_state(g, center_distance_m=l).half_backlash_m,
+                  rsum * (1.0 + 1e-12), g.center_distance0_m, xtol=1e-12)
 
 
 def compute(params, center_distance_m: float | None = None, n_per_cycle: int = 2000) -> dict:
@@ -115,6 +125,12 @@ def run(args: argparse.Namespace) -> int:
     params = load_parameters(args.parameters)
     l = None if args.center_distance_mm is None else args.center_distance_mm * 1e-3
     result = compute(params, l)
+    if result["half_backlash_m"] < 0.0:  # stderr: stdout may be --json's
+        print(f"twin tvms: warning: at {result['center_distance_m'] * 1e3:.4f} mm the teeth "
+              f"interfere: the half backlash is {result['half_backlash_m'] * 1e6:.1f} um (Eq. "
+              f"27), both flanks touch and the pair jams nearer than "
+              f"{_jam_distance_m(params.gears) * 1e3:.4f} mm; the stiffness is the drive "
+              "flank's", file=sys.stderr)
     if args.plot:
         plot(result, args.plot, params)
     public = {k: v for k, v in result.items() if not k.startswith("_")}
