@@ -102,6 +102,9 @@ def test_simulate_writes_mcap_and_rrd_that_inspect_reads(tmp_path, capsys):
     ["simulate", "--speed-rpm", "30000"],
     ["simulate", "--duration-s", "nan"],
     ["simulate", "--bearing-clearance-um", "-1"],
+    ["simulate", "--bearing-clearance-um", "1000"],  # [0, 1000), as BallBearing allows
+    ["record", "--profile", "constant", "--speed-rpm", "1000", "--duration-s", "1",
+     "--bearing-clearance-um", "1000", "--out", "/tmp/never-written.mcap"],
     ["simulate", "--model", "quantum"],
     ["simulate", "--parameters", "no-such-set"],
     ["tvms", "--center-distance-mm", "150"],

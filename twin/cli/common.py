@@ -38,10 +38,11 @@ OPTIONS = CliOptions()
 
 
 def bounded_float(low: float, high: float, *, low_inclusive: bool = False,
-                  unit: str = "") -> Callable[[str], float]:
-    """An argparse type: a finite number in (low, high] (or [low, high])."""
+                  high_inclusive: bool = True, unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a finite number in (low, high] (or [low, high], (low, high))."""
     opening = "[" if low_inclusive else "("
-    span = f"{opening}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
+    closing = "]" if high_inclusive else ")"
+    span = f"{opening}{low:g}, {high:g}{closing}" + (f" {unit}" if unit else "")
 
     def parse(text: str) -> float:
         try:
@@ -49,7 +50,8 @@ def bounded_float(low: float, high: float, *, low_inclusive: bool = False,
         except ValueError:
             raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
         above_low = v >= low if low_inclusive else v > low
-        if not (math.isfinite(v) and above_low and v <= high):
+        below_high = v <= high if high_inclusive else v < high
+        if not (math.isfinite(v) and above_low and below_high):
             raise argparse.ArgumentTypeError(f"must be in {span}, got {text!r}")
         return v
 

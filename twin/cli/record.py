@@ -202,8 +202,8 @@ def true_parameters(args: argparse.Namespace):
     params = load_parameters(args.parameters)
     changes: dict = dict(args.settings)
     if args.bearing_clearance_um is not None:
-        if args.bearing_clearance_um > 1000.0:
-            raise CliError(f"--bearing-clearance-um {args.bearing_clearance_um:g} is above "
+        if args.bearing_clearance_um >= 1000.0:  # a ball bearing's bound (BallBearing)
+            raise CliError(f"--bearing-clearance-um {args.bearing_clearance_um:g} is not below "
                            "1000 um")
         # divided, not multiplied by 1e-6, so that 10 um is exactly the double nearest 1e-5 m
         changes["bearing.clearance_m"] = args.bearing_clearance_um / 1e6

@@ -66,8 +66,9 @@ def add_parser(sub) -> None:
                    default=0.3,
                    help=f"discarded start-up in [0, {SETTLE_S[1]:g}] s (default 0.3 s)")
     p.add_argument("--bearing-clearance-um",
-                   type=bounded_float(*CLEARANCE_UM, low_inclusive=True), default=None,
-                   help="driving bearing's initial clearance in [0, 1000] um (default: "
+                   type=bounded_float(*CLEARANCE_UM, low_inclusive=True,
+                                      high_inclusive=False), default=None,
+                   help="driving bearing's initial clearance in [0, 1000) um (default: "
                         "parameter set, 10 um)")
     p.add_argument("--model", choices=("dynamic", "classic"), default="dynamic",
                    help="dynamic meshing parameters (the paper's model) or the classic Eq. 30")
