@@ -191,6 +191,28 @@ def test_an_assets_tuning_is_merged_over_the_defaults_and_passed_to_its_twin(tmp
         20, 0.5, "estimate")
 
 
+@pytest.mark.parametrize("asset, message", [
+    ('extra_args = ["--bogus-flag"]', "its twin would not start: twin: error: unrecognized "
+                                      "arguments: --bogus-flag"),
+    ('extra_args = ["--state-rate-hz", "-3"]', "its twin would not start"),
+    ('extra_args = ["--tuning", "update_every_sample=50"]', "unknown estimator setting"),
+    ('estimator = "none"\nextra_args = ["--tuning", "update_every_samples=50"]',
+     "do not apply to --estimator none"),
+    ('out_dir = "a-file/logs"', "out_dir: cannot make"),
+])
+def test_a_twin_that_could_not_start_is_refused_before_any_starts(tmp_path, asset, message,
+                                                                  capsys):
+    # such a twin had exited with status 2 at every start, restarted with back-off for ever
+    (tmp_path / "a-file").write_text("not a directory")
+    path = tmp_path / "f.toml"
+    path.write_text(f'[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "a"\n{asset}\n')
+    for argv in (["fleet", str(path), "--check"], ["fleet", str(path)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "asset 'a'" in err and message in err, err
+    assert not (tmp_path / "fleet-logs").exists()
+
+
 def test_a_missing_or_odd_fleet_path_is_one_line(tmp_path, capsys):
     assert main(["fleet", str(tmp_path / "none.toml")]) == 2
     assert main(["fleet", str(tmp_path)]) == 2

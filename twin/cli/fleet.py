@@ -17,7 +17,10 @@ twins on other machines need only a router endpoint. The supervisor:
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -239,11 +242,49 @@ class SupervisorService:
         self.session.close()
 
 
+def _can_make(directory: Path) -> bool:
+    """Whether ``directory`` exists as a writable directory or could be made: its nearest
+    existing ancestor is one."""
+    p = directory.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p.is_dir() and os.access(p, os.W_OK | os.X_OK)
+
+
+def check_assets(fleet: FleetConfig) -> None:
+    """Each asset's ``twin run`` command line parses, its tuning applies and its directory
+    can be made; otherwise a CliError naming the asset: a twin that cannot start would be
+    restarted with back-off for ever (an unknown flag in ``extra_args`` did so)."""
+    from twin.cli import build_parser
+
+    from .common import load_tuning
+    from .live import check_tuning_applies
+
+    parser = build_parser(only="run")
+    for a in fleet.assets:
+        where = f"{fleet.path}: asset {a.name!r}"
+        err = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(err):
+                args = parser.parse_args(twin_command(a, fleet, "check")[3:])
+        except SystemExit:
+            said = err.getvalue().strip().splitlines() or ["bad arguments"]
+            raise CliError(f"{where}: its twin would not start: {said[-1]}") from None
+        try:
+            check_tuning_applies(load_tuning(args), args.estimator)
+        except (CliError, ValueError) as exc:
+            raise CliError(f"{where}: {exc}") from None
+        if not _can_make(a.directory):
+            raise CliError(f"{where}: out_dir: cannot make {a.directory} (not a writable "
+                           "directory)")
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         fleet = load_fleet(args.fleet_file)
     except FleetConfigError as exc:
         raise CliError(str(exc)) from None
+    check_assets(fleet)
     if args.check:
         plan = [{"asset": a.name, "prefix": a.prefix, "directory": str(a.directory),
                  "command": twin_command(a, fleet, "<start time>")} for a in fleet.assets]
@@ -253,6 +294,11 @@ def run(args: argparse.Namespace) -> int:
             for item in plan:
                 print(f"{item['asset']}: {' '.join(item['command'])}")
         return 0
+    for a in fleet.assets:  # all of them before any twin starts
+        try:
+            a.directory.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CliError(f"{fleet.path}: asset {a.name!r}: out_dir: {exc}") from None
     sup = Supervisor(fleet)
     old = {}
 
