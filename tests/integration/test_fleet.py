@@ -213,6 +213,25 @@ def test_a_twin_that_could_not_start_is_refused_before_any_starts(tmp_path, asse
     assert not (tmp_path / "fleet-logs").exists()
 
 
+@pytest.mark.parametrize("mode", ["peer", "client"])
+def test_status_says_when_it_reached_nobody(mode):
+    # peer: an empty table alone read as an empty fleet when the endpoint was wrong; client:
+    # the query waited for its router for ever
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())  # nothing listens there
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "status", "--json", "--connect",
+                          endpoint, "--mode", mode, "--timeout-s", "1"], env=ENV,
+                         capture_output=True, text=True, timeout=120)
+    assert time.monotonic() - t0 < 60
+    (line,) = out.stderr.strip().splitlines()
+    if mode == "peer":
+        assert out.returncode == 0 and json.loads(out.stdout)["assets"] == {}
+        assert line.startswith("twin status: warning: not connected: ") and endpoint in line
+    else:
+        assert out.returncode == 2 and out.stdout == ""
+        assert line.startswith("twin status: error: cannot open the Zenoh session"), line
+
+
 def test_a_missing_or_odd_fleet_path_is_one_line(tmp_path, capsys):
     assert main(["fleet", str(tmp_path / "none.toml")]) == 2
     assert main(["fleet", str(tmp_path)]) == 2

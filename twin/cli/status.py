@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass
 
@@ -222,11 +223,22 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--rrd and --rerun-serve need --watch (the view is a time series)")
     if args.count is not None and args.count < 1:
         raise CliError(f"--count must be at least 1, got {args.count}")
-    session = open_session(zenoh_config(args, "plant"))
+    config = zenoh_config(args, "plant")
+    if json.loads(config.get_json("mode")) == "client":
+        # a live twin waits for its router for ever, by design; a query must not (it hung)
+        config.insert_json5("connect/timeout_ms", str(max(1, round(args.timeout_s * 1000))))
+    session = open_session(config)
     view = None
     try:
         if not args.watch:
             rows = collect(session, timeout_s=args.timeout_s)
+            info = session.info
+            if not rows and not (info.peers_zid() or info.routers_zid()):
+                from .zenoh_links import unreachable_reason
+
+                # an empty table alone reads as an empty fleet (stderr: stdout may be JSON)
+                print(f"twin status: warning: not connected: "
+                      f"{unreachable_reason(session, config)}", file=sys.stderr)
             if args.json:
                 print(_as_json(rows), flush=True)
             else:
