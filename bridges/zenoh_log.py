@@ -22,6 +22,7 @@ Zenoh logs what it asks and all of it reaches stderr.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import re
 import sys
@@ -292,6 +293,20 @@ class _Capture:
             pass
         os.dup2(self._out, 1)  # closes the pipe's writing end: the reader sees the end
         self._thread.join(1.0)
+        if _orphaned:  # its debug lines would now reach the real stdout until the very end
+            with contextlib.suppress(OSError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+
+
+_orphaned = False
+
+
+def orphaned_session() -> None:
+    """A session left opening (a client interrupted while it waits for its router): its
+    retries go on logging until the process ends, which the capture must not hand to
+    stdout when it stops at exit."""
+    global _orphaned
+    _orphaned = True
 
 
 def start(*, capture: bool = False, verbose: bool = False) -> None:

@@ -268,3 +268,34 @@ def test_a_reader_that_leaves_the_pipe_gets_no_traceback(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 141, err
     assert b"Traceback" not in err and b"BrokenPipe" not in err, err
+
+
+@pytest.mark.parametrize("command", ["run", "plant"])
+def test_a_client_waiting_for_its_router_says_so_and_stops_on_sigint(command):
+    # zenoh.open blocks a client until its router answers, out of the reach of signals:
+    # the command said nothing and Ctrl-C did not stop it (SIGKILL did)
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())  # no router there
+    extra = ["--estimator", "none"] if command == "run" else ["--duration-s", "1"]
+    proc = _child(command, "--mode", "client", "--connect", endpoint, *extra)
+    said: list[str] = []
+
+    def read() -> None:
+        for line in proc.stderr:  # type: ignore[union-attr]
+            said.append(line)
+            if "waiting for a Zenoh router" in line:
+                return
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        reader.join(90)
+        assert said and f"twin {command}: waiting for a Zenoh router at {endpoint}" in said[-1]
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and f"twin {command}: interrupted" in err
+    assert "DEBUG" not in out  # the session left opening keeps logging: not to stdout

@@ -388,7 +388,7 @@ def run_live(args: argparse.Namespace, *, label: str = "twin run",
     tracker = make_tracker(params, args.estimator, tuning)
     warm_up(tracker, params)
     config = zenoh_config(args, "twin")
-    session = open_session(config)
+    session = open_session(config, label)
     stop = (stop or StopFlag()).install()
     sinks: list = []
     source = None

@@ -113,7 +113,7 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
     else:
         items, what = _simulated(args)
     config = zenoh_config(args, "plant")
-    session = open_session(config)
+    session = open_session(config, "twin plant")
     stop = (stop or StopFlag()).install()
     pubs: dict[str, bz.Publisher] = {}
     token = None

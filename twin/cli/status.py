@@ -227,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
     if json.loads(config.get_json("mode")) == "client":
         # a live twin waits for its router for ever, by design; a query must not (it hung)
         config.insert_json5("connect/timeout_ms", str(max(1, round(args.timeout_s * 1000))))
-    session = open_session(config)
+    session = open_session(config, "twin status")
     view = None
     try:
         if not args.watch:

@@ -54,18 +54,50 @@ def zenoh_config(args: argparse.Namespace, role: str):
         raise CliError(f"bad Zenoh configuration: {exc}") from None
 
 
-def open_session(config):
+OPEN_NOTICE_S = 2.0
+"""After this long without a session (a client waiting for its router) the command says so."""
+
+
+def open_session(config, label: str = "twin"):
     """Open the session, with Zenoh's log turned on first (once per process) so that refused
-    connections can be explained (:mod:`bridges.zenoh_log`) and ``RUST_LOG`` works."""
+    connections can be explained (:mod:`bridges.zenoh_log`) and ``RUST_LOG`` works.
+
+    ``zenoh.open`` blocks a client until its router answers (``make_config``: for ever, so
+    that a twin may start before its router), and a signal cannot reach Python inside it:
+    it runs on a thread of its own, while this one waits, says after ``OPEN_NOTICE_S`` what
+    it waits for, and stays interruptible (Ctrl-C: exit 130)."""
+    import threading
+
     import zenoh
 
+    from bridges import zenoh_io as bz
     from bridges import zenoh_log
 
     zenoh_log.start(capture=OPTIONS.capture_zenoh_log, verbose=OPTIONS.verbose)
-    try:
-        return zenoh.open(config)
-    except Exception as exc:  # e.g. the listen port is taken
-        raise CliError(f"cannot open the Zenoh session: {exc}") from None
+    got: dict = {}
+
+    def _open() -> None:
+        try:
+            got["session"] = zenoh.open(config)
+        except Exception as exc:  # noqa: BLE001 - e.g. the listen port is taken
+            got["error"] = exc
+
+    opener = threading.Thread(target=_open, name="zenoh-open", daemon=True)
+    opener.start()
+    opener.join(OPEN_NOTICE_S)
+    if opener.is_alive():
+        where = " ".join(bz.config_endpoints(config, "connect")) or "(none configured)"
+        print(f"{label}: waiting for a Zenoh router at {where} (a client retries until one "
+              "answers; Ctrl-C stops)", file=sys.stderr, flush=True)
+        try:
+            while opener.is_alive():
+                opener.join(0.2)
+        except KeyboardInterrupt:
+            zenoh_log.orphaned_session()
+            raise
+    if "error" in got:
+        raise CliError(f"cannot open the Zenoh session: {got['error']}") from None
+    return got["session"]
 
 
 def listening_endpoints(config, wait_s: float = 0.3) -> list[str]:
