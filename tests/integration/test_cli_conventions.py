@@ -299,3 +299,24 @@ def test_a_client_waiting_for_its_router_says_so_and_stops_on_sigint(command):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and f"twin {command}: interrupted" in err
     assert "DEBUG" not in out  # the session left opening keeps logging: not to stdout
+
+
+@pytest.mark.parametrize("command", ["run", "demo", "status"])
+def test_a_taken_rerun_port_is_one_line_before_anything_starts(command, capsys):
+    # Rerun's server had only logged errors from its own thread, and the command ran on
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        port = held.getsockname()[1]
+        extra = ["--watch"] if command == "status" else []
+        with pytest.raises(SystemExit) as stop:
+            main([command, "--rerun-serve", str(port), *extra])
+        assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"127.0.0.1:{port} is not free" in err[0], err
+    for bad in ("0", "65536", "http"):
+        with pytest.raises(SystemExit):
+            main([command, "--rerun-serve", bad])
+        assert "--rerun-serve" in capsys.readouterr().err

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable
@@ -57,6 +58,26 @@ def bounded_float(low: float, high: float, *, low_inclusive: bool = False,
 
     parse.__name__ = f"number in {span}"
     return parse
+
+
+def serve_port(text: str) -> int:
+    """An argparse type for ``--rerun-serve``: a TCP port free on 127.0.0.1. Rerun's gRPC
+    server binds it later; on a taken port it had only logged errors from its own thread,
+    and the command ran on, serving nothing."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 < port < 65536:
+        raise argparse.ArgumentTypeError(f"must be a TCP port in [1, 65535], got {port}")
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as a server binds it
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise argparse.ArgumentTypeError(
+                f"127.0.0.1:{port} is not free ({exc.strerror or exc})") from None
+    return port
 
 
 SPEEDUP = (1e-3, 1e3)

@@ -17,7 +17,13 @@ import time
 from pathlib import Path
 
 from . import CliError
-from .common import add_sensor_corrections_arg, add_tuning_args, check_output_dir, load_tuning
+from .common import (
+    add_sensor_corrections_arg,
+    add_tuning_args,
+    check_output_dir,
+    load_tuning,
+    serve_port,
+)
 from .common import speedup as speedup_type
 from .live import (
     LiveSession,
@@ -79,7 +85,7 @@ def add_parser(sub) -> None:
                    help="extra endpoint for both sides to connect to (e.g. a router)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint the twin listens on (default: a free loopback port)")
-    p.add_argument("--rerun-serve", type=int, metavar="PORT", default=None,
+    p.add_argument("--rerun-serve", type=serve_port, metavar="PORT", default=None,
                    help="also serve the twin live to a Rerun viewer on 127.0.0.1:PORT")
     p.add_argument("--status-line", action=argparse.BooleanOptionalAction, default=True,
                    help="live status line on stderr (default on; off with --quiet)")

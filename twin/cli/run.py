@@ -9,13 +9,13 @@ import json
 
 from twin.estimator_tuning_overrides import tuning_changes
 
-from . import CliError
 from .common import (
     OPTIONS,
     bounded_float,
     check_output_path,
     non_negative_float,
     print_json,
+    serve_port,
 )
 from .live import (
     LiveSession,
@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
                     "scouting).")
     add_zenoh_args(p, "twin")
     add_loop_args(p)
-    p.add_argument("--rerun-serve", type=int, metavar="PORT", default=None,
+    p.add_argument("--rerun-serve", type=serve_port, metavar="PORT", default=None,
                    help="serve a live Rerun stream on 127.0.0.1:PORT (rerun --connect ...)")
     p.add_argument("--state-rate-hz", type=bounded_float(*STATE_RATE_HZ, unit="Hz"),
                    default=100.0,
@@ -69,8 +69,6 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     setup_logging(args.verbose)
-    if args.rerun_serve is not None and not (0 < args.rerun_serve < 65536):
-        raise CliError(f"--rerun-serve needs a TCP port, got {args.rerun_serve}")
     check_output_path(args.mcap, "--mcap")
     check_output_path(args.rrd, "--rrd")
 

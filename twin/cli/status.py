@@ -20,7 +20,7 @@ import time
 from dataclasses import asdict, dataclass
 
 from . import CliError
-from .common import positive_float, to_jsonable
+from .common import positive_float, serve_port, to_jsonable
 from .zenoh_links import add_zenoh_args, open_session, zenoh_config
 
 ROOT = "gearbox"
@@ -42,7 +42,7 @@ def add_parser(sub) -> None:
                    help="print JSON (one object; with --watch, one line per refresh)")
     p.add_argument("--rrd", metavar="FILE.rrd", default=None,
                    help="with --watch: log the fleet to a Rerun file, one entity per asset")
-    p.add_argument("--rerun-serve", type=int, metavar="PORT", default=None,
+    p.add_argument("--rerun-serve", type=serve_port, metavar="PORT", default=None,
                    help="with --watch: serve the fleet view live on 127.0.0.1:PORT")
     add_zenoh_args(p, "plant")  # a client of the fleet, like a plant: it connects
 
