@@ -16,10 +16,11 @@ __all__ = ["MIN_EXPLAINED_SHARE", "HIGH_BAND_SHARE", "LOWPASS_SUSPECT_RATIO", "c
 MIN_EXPLAINED_SHARE = 0.5
 """Below this share of a channel's power (about its mean) explained, the open-loop model does
 not follow the drive, and the delta method's std says nothing: the residual's sensitivity to
-the parameters is that of a chaotic trajectory. Measured with ``twin calibrate`` on 2 s drives
-(10 um, seed 2): 5000 rpm explained -0.80 to -0.73 and 6000 rpm (1.5 s) -0.71 to -0.65 (the
-residual above the signal itself), where the fit had reported K_b +/- 1e-19 %; good fits
-explain 0.99999-1.0 (1000, 3500 and 4500 rpm, and K_b x0.8 at 3500 rpm)."""
+the parameters is that of a chaotic trajectory. Measured with ``twin calibrate`` (default
+knobs) on 2 s drives at 10 um, seed 2, of plants with K_b x0.8: 5000 rpm explained -0.80 to
+-0.73; a song2025 plant at 6000 rpm (1.5 s, seed 3) -0.71 to -0.65 (the residual above the
+signal itself), where the fit had reported K_b +/- 1e-19 %; good fits explain 0.99999-1.0
+(1000, 3500 and 4500 rpm, and K_b x0.64 at 3500 rpm)."""
 
 
 def explained_share(residual_rms: dict[str, float], measured_rms: dict[str, float]
