@@ -64,6 +64,7 @@ def test_a_batch_hands_its_workers_the_same_settings(drive, tmp_path_factory, ca
     (["--tuning", "update_every_sample=50"], "did you mean update_every_samples"),
     (["--tuning", "long_cycle_factor=0"], "long_cycle_factor must be a positive integer"),
     (["--tuning-file", "missing.json"], "--tuning-file: no such file"),
+    (["--tuning-file", "."], "--tuning-file: . is not a file"),
     (["--estimator", "none", "--tuning", "sigma_points=merwe"], "do not apply"),
 ])
 def test_a_bad_setting_is_one_line_and_status_2(drive, capsys, extra, message):

@@ -196,7 +196,8 @@ def load_tuning(args: argparse.Namespace):
     changes: dict = {}
     if path:
         if not os.path.isfile(path):
-            raise CliError(f"--tuning-file: no such file: {path}")
+            raise CliError(f"--tuning-file: {path} is not a file" if os.path.exists(path)
+                           else f"--tuning-file: no such file: {path}")
         try:
             with open(path, encoding="utf-8") as fh:
                 loaded = json.load(fh)
