@@ -264,7 +264,8 @@ class VirtualSensor(FilterLifecycle):
     def _update(self, block: np.ndarray) -> None:
         """Every usable sample of the cycle, projected on the points' span (see module)."""
         ukf, tu, cnt = self.ukf, self.tuning, self.counters
-        ok = usable_samples(block, tu.accel_limit_m_per_s2)
+        ok = self.channels.usable(block, usable_samples(block, tu.accel_limit_m_per_s2),
+                                  self._pred_acc, ukf.Wm, self.noise_var)
         cnt.dead_channel_samples += int(np.sum(~ok[-1]))
         mask = ok.ravel()
         if (m := int(mask.sum())) == 0:
@@ -364,7 +365,8 @@ class VirtualSensor(FilterLifecycle):
         """The ``evidence``'s health (None: now), ``degraded`` at least while the bands are
         held wide (``_held``) and while the clearance settles after (``MismatchWindow``)."""
         h = self._evidence() if evidence is None else evidence
-        return Health.DEGRADED if h is Health.OK and (self._held or self.mismatch.settling) else h
+        doubt = self._held or self.mismatch.settling or self.channels.out.any()  # a deaf sensor
+        return Health.DEGRADED if h is Health.OK and doubt else h
 
     @property
     def _held(self) -> bool:  # the bands are what no data bounds (RATTLE_HOLD_S, MismatchWindow)

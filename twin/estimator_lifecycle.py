@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from .estimator_channels import ChannelWatch
 from .estimator_health import (
     MISMATCH_WINDOW_S,
     ClearanceSettling,
@@ -64,6 +65,7 @@ class FilterLifecycle:
         self.noise_var = np.full(DIM_Z, tu.accel_noise_std_m_per_s2 ** 2)
         self.offsets = ChannelOffsets(DIM_Z, tu.accel_offset_prior_std_m_per_s2,
                                       tu.accel_offset_walk_m_per_s2_per_sqrt_s)
+        self.channels = ChannelWatch(DIM_Z, on_out=self._recover)
         self._cap_noise = True  # while starting (see EstimatorTuning.startup_noise_std_cap)
         self.log_likelihood = 0.0
         self._rejected_in_a_row = self._recovering_left = 0
@@ -95,7 +97,7 @@ class FilterLifecycle:
         learnt is kept (capped while starting only if within the cap)."""
         x_old, p_old, noise_var = self.ukf.x.copy(), self.ukf.P.copy(), self.noise_var
         keep, tu = (self.last_estimate, self.log_likelihood, self.mismatch,
-                    self.offsets), self.tuning
+                    self.offsets, self.channels), self.tuning
         self.reset()
         if not (np.isfinite(x_old).all() and np.isfinite(p_old).all()):
             return
@@ -104,7 +106,7 @@ class FilterLifecycle:
         ukf.x, ukf.P = carried_over(ukf.x, ukf.P, x_old, p_old, I_THETA, walk_var,
                                     self.prior_std()[I_THETA:] ** 2)
         ukf.x_prior, ukf.P_prior = ukf.x.copy(), ukf.P.copy()
-        self.last_estimate, self.log_likelihood, self.mismatch, self.offsets = keep
+        self.last_estimate, self.log_likelihood, self.mismatch, self.offsets, self.channels = keep
         cap = tu.startup_noise_std_cap * tu.accel_noise_std_m_per_s2
         self.noise_var, self._cap_noise = noise_var, bool(np.all(noise_var <= cap * cap))
 
