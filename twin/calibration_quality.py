@@ -31,6 +31,7 @@ def explained_share(residual_rms: dict[str, float], measured_rms: dict[str, floa
 
 
 def model_follows(residual_rms: dict[str, float], measured_rms: dict[str, float]) -> bool:
+    """Whether the fitted model explains at least ``MIN_EXPLAINED_SHARE`` of every channel."""
     return all(not v < MIN_EXPLAINED_SHARE  # a channel without signal (NaN) judges nothing
                for v in explained_share(residual_rms, measured_rms).values())
 

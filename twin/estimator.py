@@ -363,9 +363,9 @@ class VirtualSensor(FilterLifecycle):
 
     def health(self, evidence: Health | None = None) -> Health:
         """The ``evidence``'s health (None: now), ``degraded`` at least while the bands are
-        held wide (``_held``) and while the clearance settles after (``MismatchWindow``)."""
+        held wide (``_held``), the clearance settles (``MismatchWindow``), a sensor is deaf."""
         h = self._evidence() if evidence is None else evidence
-        doubt = self._held or self.mismatch.settling or self.channels.out.any()  # a deaf sensor
+        doubt = self._held or self.mismatch.settling or self.channels.out.any()
         return Health.DEGRADED if h is Health.OK and doubt else h
 
     @property
