@@ -15,7 +15,9 @@ import logging
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 
+from . import numba_cache  # noqa: F401  (first: see twin/numba_cache.py)
 from .signals import ACCEL_CHANNELS
 
 log = logging.getLogger("twin.estimator")
@@ -53,18 +55,12 @@ class ChannelWatch:
         """``ok`` (k, channels) less the channels left out, after judging this cycle's
         ``block`` (k, channels, m/s^2) against the points' ``predicted`` samples (N, k,
         channels) averaged with the mean weights ``wm``."""
-        mean = np.tensordot(wm, predicted, axes=1)
-        deaf = np.zeros(self.out.size, dtype=bool)
-        judged = np.zeros(self.out.size, dtype=bool)
-        for c in range(self.out.size):
-            use = ok[:, c]
-            if int(use.sum()) < MIN_SAMPLES:
-                continue
-            predicted_var = float(np.var(mean[use, c]))
-            if predicted_var <= MIN_PREDICTED_SNR ** 2 * float(noise_var[c]):
-                continue
-            judged[c] = True
-            deaf[c] = float(np.var(block[use, c])) < DEAF_POWER_SHARE * predicted_var
+        measured_var, predicted_var, n_ok = channel_powers(block, ok, predicted, wm)
+        judged = (n_ok >= MIN_SAMPLES) & (predicted_var > MIN_PREDICTED_SNR ** 2 * noise_var)
+        deaf = judged & (measured_var < DEAF_POWER_SHARE * predicted_var)
+        if not (deaf.any() or self.out.any()):  # the usual cycle: every channel hears
+            self._deaf[:] = 0
+            return ok
         # only when others hear: all deaf at once is the model missing the plant, not sensors
         if int(np.sum(judged & ~deaf)) >= 2:
             self._deaf = np.where(deaf, self._deaf + 1, 0)
@@ -86,3 +82,37 @@ class ChannelWatch:
         kept = ok.copy()
         kept[:, self.out] = False
         return kept
+
+
+
+@njit(cache=True, error_model="numpy")
+def channel_powers(block: np.ndarray, ok: np.ndarray, predicted: np.ndarray, wm: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per channel, over its ``ok`` samples: the variance of ``block`` (k, c), that of the
+    points' ``predicted`` samples (N, k, c) averaged with the weights ``wm``, and how many
+    samples there were (variances 0 without any). One pass: it runs in every update."""
+    k, n_ch = block.shape
+    mean_pred = np.zeros((k, n_ch))
+    for p in range(predicted.shape[0]):
+        for i in range(k):
+            for c in range(n_ch):
+                mean_pred[i, c] += wm[p] * predicted[p, i, c]
+    measured_var, predicted_var = np.zeros(n_ch), np.zeros(n_ch)
+    n_ok = np.zeros(n_ch, dtype=np.int64)
+    for c in range(n_ch):
+        s_m = s_p = 0.0
+        for i in range(k):
+            if ok[i, c]:
+                n_ok[c] += 1
+                s_m += block[i, c]
+                s_p += mean_pred[i, c]
+        if n_ok[c] == 0:
+            continue
+        m_m, m_p = s_m / n_ok[c], s_p / n_ok[c]
+        for i in range(k):
+            if ok[i, c]:
+                measured_var[c] += (block[i, c] - m_m) ** 2
+                predicted_var[c] += (mean_pred[i, c] - m_p) ** 2
+        measured_var[c] /= n_ok[c]
+        predicted_var[c] /= n_ok[c]
+    return measured_var, predicted_var, n_ok

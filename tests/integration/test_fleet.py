@@ -213,6 +213,16 @@ def test_a_twin_that_could_not_start_is_refused_before_any_starts(tmp_path, asse
     assert not (tmp_path / "fleet-logs").exists()
 
 
+def test_a_refused_fleet_makes_no_directory(tmp_path, capsys):
+    # the first asset is fine, the second would not start: nothing is made for either
+    path = tmp_path / "f.toml"
+    path.write_text('[zenoh]\nconnect=["tcp/127.0.0.1:1"]\n[[asset]]\nname = "good"\n'
+                    '[[asset]]\nname = "bad"\nextra_args = ["--bogus-flag"]\n')
+    assert main(["fleet", str(path)]) == 2
+    assert "asset 'bad'" in capsys.readouterr().err
+    assert not (tmp_path / "fleet-logs").exists()
+
+
 @pytest.mark.parametrize("mode", ["peer", "client"])
 def test_status_says_when_it_reached_nobody(mode):
     # peer: an empty table alone read as an empty fleet when the endpoint was wrong; client:

@@ -257,11 +257,8 @@ class Progress:
         self(1.0)
 
 
-to_jsonable = jsonable  # the name the commands import
-
-
 def print_json(obj) -> None:
-    print(json.dumps(to_jsonable(obj), indent=2, sort_keys=False, allow_nan=False))
+    print(json.dumps(jsonable(obj), indent=2, sort_keys=False, allow_nan=False))
 
 
 ProgressFn = Callable[[float], None]

@@ -251,10 +251,11 @@ def _can_make(directory: Path) -> bool:
     return p.is_dir() and os.access(p, os.W_OK | os.X_OK)
 
 
-def check_assets(fleet: FleetConfig) -> None:
+def check_assets(fleet: FleetConfig, make_dirs: bool) -> None:
     """Each asset's ``twin run`` command line parses, its tuning applies and its directory
-    can be made; otherwise a CliError naming the asset: a twin that cannot start would be
-    restarted with back-off for ever (an unknown flag in ``extra_args`` did so)."""
+    is made (``make_dirs``) or could be; otherwise a CliError naming the asset, before any
+    twin starts: a twin that cannot start would be restarted with back-off for ever (an
+    unknown flag in ``extra_args`` did so)."""
     from twin.cli import build_parser
 
     from .common import load_tuning
@@ -274,9 +275,15 @@ def check_assets(fleet: FleetConfig) -> None:
             check_tuning_applies(load_tuning(args), args.estimator)
         except (CliError, ValueError) as exc:
             raise CliError(f"{where}: {exc}") from None
-        if not _can_make(a.directory):
-            raise CliError(f"{where}: out_dir: cannot make {a.directory} (not a writable "
-                           "directory)")
+    for a in fleet.assets:  # every command line first: a refused fleet makes nothing
+        try:
+            if make_dirs:
+                a.directory.mkdir(parents=True, exist_ok=True)
+            elif not _can_make(a.directory):
+                raise OSError("not a writable directory")
+        except OSError as exc:
+            raise CliError(f"{fleet.path}: asset {a.name!r}: out_dir: cannot make {a.directory} "
+                           f"({exc.strerror or exc})") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -284,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
         fleet = load_fleet(args.fleet_file)
     except FleetConfigError as exc:
         raise CliError(str(exc)) from None
-    check_assets(fleet)
+    check_assets(fleet, make_dirs=not args.check)
     if args.check:
         plan = [{"asset": a.name, "prefix": a.prefix, "directory": str(a.directory),
                  "command": twin_command(a, fleet, "<start time>")} for a in fleet.assets]
@@ -294,11 +301,6 @@ def run(args: argparse.Namespace) -> int:
             for item in plan:
                 print(f"{item['asset']}: {' '.join(item['command'])}")
         return 0
-    for a in fleet.assets:  # all of them before any twin starts
-        try:
-            a.directory.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise CliError(f"{fleet.path}: asset {a.name!r}: out_dir: {exc}") from None
     sup = Supervisor(fleet)
     old = {}
 

@@ -19,8 +19,10 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
+from twin.json_values import jsonable
+
 from . import CliError
-from .common import positive_float, serve_port, to_jsonable
+from .common import positive_float, serve_port
 from .zenoh_links import add_zenoh_args, open_session, zenoh_config
 
 ROOT = "gearbox"
@@ -213,7 +215,7 @@ def _print(obj) -> None:
 
 
 def _as_json(rows: dict[str, AssetRow]) -> str:
-    return json.dumps(to_jsonable({"t_unix_s": time.time(),
+    return json.dumps(jsonable({"t_unix_s": time.time(),
                                    "assets": {k: asdict(v) for k, v in rows.items()}}),
                       allow_nan=False)
 
