@@ -99,6 +99,10 @@ DIRECT_PATHS: dict[str, str] = {
 """Names logged at a fixed entity path."""
 
 SOURCES = ("twin", "truth", "estimate")
+NOT_PLOTTED = frozenset({"t_ns", "seq"})
+"""Fields that are no quantity: the time axis itself, and the wire's sequence numbers (what
+they tell, messages lost, is counted in the status). A live plant numbers every message: as
+a series, ``drive/seq`` had no entity path and made the sink lose every batch."""
 ACCEL_ROOT = "/sensors/accel"
 SPECTRUM_ROOT = "/spectrum"
 GEARS_ROOT = "/gears"
@@ -156,6 +160,8 @@ def entity_for(name: str) -> str:
     # a field added to twin.signals later still gets a path: losing it would be worse
     if source == "status" and field:
         return f"/loop/{field}"
+    if source == "drive" and field:
+        return f"/drive/{field}"
     if source in SOURCES and field:
         return f"/{source}/{field}"
     raise KeyError(
@@ -402,16 +408,16 @@ class RerunLogger:
                 t += time_offset_ns
             cols: dict[str, np.ndarray] = {}
             for f in sig.field_names(kind):
-                if f == "t_ns":
+                if f in NOT_PLOTTED:
                     continue
-                first = getattr(items[0], f)
-                if isinstance(first, bool) or not isinstance(first, int | float):
-                    continue
+                values = [getattr(s, f) for s in items]
+                if not all(v is None or (isinstance(v, int | float) and not isinstance(v, bool))
+                           for v in values) or all(v is None for v in values):
+                    continue  # text, flags and fields nobody sent
                 if kind is sig.Status and f"status/{f}" not in DIRECT_PATHS:
                     continue
-                cols[f"{src}/{f}"] = np.fromiter(
-                    (getattr(s, f) for s in items), dtype=np.float64, count=len(items)
-                )
+                cols[f"{src}/{f}"] = np.array(
+                    [math.nan if v is None else v for v in values], dtype=np.float64)
             written += self.log_batch(t, cols)
         return written
 

@@ -470,3 +470,29 @@ def test_live_ukf_estimates_equal_the_replay_of_the_same_messages():
     assert len(sink.estimates) == len(replay.estimates) >= n_blocks
     assert sink.estimates == replay.estimates
     assert sink.states == replay.states
+
+
+def test_live_plant_drive_is_in_the_rerun_log_whole(tmp_path):
+    """The simulated plant numbers every message (``seq``); the twin's Rerun log must hold
+    its whole drive all the same (``drive/seq`` once had no entity path: the Rerun sink of
+    every live twin dropped everything it was given, counted as ``write_error``)."""
+    from bridges.rerun_log import entity_for, read_series
+
+    prefix = "test/liverrd"
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
+    rrd = tmp_path / "live.rrd"
+    with _proc("-m", "twin.cli", "run", "--listen", endpoint, "--prefix", prefix,
+               "--estimator", "none", "--rrd", str(rrd), "--exit-when-plant-leaves",
+               "--json") as twin, \
+            _proc("-m", "twin.cli", "plant", "--connect", endpoint, "--prefix", prefix,
+                  "--profile", "constant", "--speed-rpm", "2000", "--duration-s", "1",
+                  "--speedup", "2", "--wait-s", "30") as plant:
+        assert twin.stdout.readline().startswith("twin run: ready")
+        assert plant.wait(60) == 0, plant.stderr.read()
+        assert twin.wait(30) == 0, twin.stderr.read()
+        summary = json.loads(twin.stdout.read())
+    assert summary["blocks"] == 100 and summary["lost"]["messages"] == 0
+    assert summary["sinks"]["rerun"]["dropped_by_reason"] == {}
+    series = read_series(rrd)
+    assert len(series["/drive/speed"][0]) == 1001 and "/drive/seq" not in series
+    assert len(series[entity_for("truth/center_distance_m")][0]) == 1001

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -83,6 +84,43 @@ def test_every_field_of_every_output_has_an_entity_path():
         paths = [br.entity_for(f"{source}/{name}") for name in quantities]
         assert all(p.startswith("/") for p in paths)
         assert len(set(paths)) == len(paths), kind  # two quantities never share a path
+    drive = [f"drive/{f.name}" for kind in (sig.SpeedSample, sig.TorqueSample)
+             for f in dataclasses.fields(kind) if f.name not in ("t_ns", "seq")]
+    paths = [br.entity_for(name) for name in drive]
+    assert len(set(paths)) == len(paths) and all(p.startswith("/drive/") for p in paths)
+
+
+@needs_cli
+def test_live_plant_samples_with_sequence_numbers_are_logged(tmp_path):
+    """A live plant numbers every message (``seq``) and may leave out the optional angle:
+    the drive, the truth and the blocks are all logged, the numbers are not plotted, and a
+    missing value is a gap (NaN), not a lost batch. (``drive/seq`` once had no entity path
+    and made the Rerun sink of every live twin drop everything it was given.)"""
+    path = tmp_path / "live.rrd"
+    n = 50
+    t = np.arange(n, dtype=np.int64) * 1_000_000
+    speed = [sig.SpeedSample(int(ti), 3500.0 + i, angle_rad=None if i % 7 == 3 else 0.1 * i,
+                             seq=i) for i, ti in enumerate(t)]
+    torque = [sig.TorqueSample(int(ti), 300.0, 290.0 + i, seq=None if i == 0 else i)
+              for i, ti in enumerate(t)]
+    _, truth, _ = _states(n, t0=0)
+    truth = [dataclasses.replace(s, t_ns=int(ti), seq=i)
+             for i, (s, ti) in enumerate(zip(truth, t, strict=True))]
+    block = sig.AccelBlock(t0_ns=0, rate_hz=10_000.0, channels=sig.ACCEL_CHANNELS,
+                           samples=np.ones((100, 4)), seq=0)
+    with br.RerunLogger(rrd_path=path) as lg:
+        written = lg.log_samples(speed + torque + truth + [block])
+    assert not [w for w in written if w.endswith("/seq")]
+    _verify(path)
+    series = br.read_series(path)
+    np.testing.assert_array_equal(series["/drive/speed"][1], [s.speed_rpm for s in speed])
+    angle = series["/drive/shaft_angle"][1]
+    assert np.isnan(angle[3]) and angle[4] == 0.4
+    np.testing.assert_array_equal(series["/drive/torque/load"][1], [s.load_torque_Nm
+                                                                    for s in torque])
+    np.testing.assert_array_equal(series[br.entity_for("truth/center_distance_m")][1],
+                                  [s.center_distance_m for s in truth])
+    assert "/sensors/accel/a_xp" in series
 
 
 @needs_cli
