@@ -496,3 +496,30 @@ def test_live_plant_drive_is_in_the_rerun_log_whole(tmp_path):
     series = read_series(rrd)
     assert len(series["/drive/speed"][0]) == 1001 and "/drive/seq" not in series
     assert len(series[entity_for("truth/center_distance_m")][0]) == 1001
+
+
+def test_a_plant_ahead_of_its_twin_stays_until_every_message_is_taken(tmp_path):
+    """A plant at 10x real time into a UKF twin that manages about 2x: put() returns once a
+    message is queued, so a plant that closed its session when done lost the messages still
+    queued for the twin (89 accelerometer blocks of 37,203 messages at 4x), and no later
+    message revealed their gap. The plant now stays until the twin's status accounts for
+    all it sent, and the twin's books balance against the plant's count."""
+    prefix = "test/ahead"
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
+    with _proc("-m", "twin.cli", "run", "--listen", endpoint, "--prefix", prefix,
+               "--exit-when-plant-leaves", "--json") as twin, \
+            _proc("-m", "twin.cli", "plant", "--connect", endpoint, "--prefix", prefix,
+                  "--profile", "constant", "--speed-rpm", "3500", "--duration-s", "10",
+                  "--speedup", "10", "--wait-s", "60") as plant:
+        assert twin.stdout.readline().startswith("twin run: ready")
+        assert plant.wait(120) == 0, plant.stderr.read()
+        assert twin.wait(60) == 0, twin.stderr.read()
+        said = plant.stdout.read()
+        summary = json.loads(twin.stdout.read())
+    sent = int(said.split("sent ")[1].split(" messages")[0])
+    assert sent == 10 * (3 * 1000 + 100) + 3  # speed, torque, truth at 1 kHz, 10 ms blocks
+    c = summary
+    taken = (c["messages"]["accepted"] + c["messages"]["rejected"] + c["shed"]["blocks"]
+             + c["lost"]["messages"])
+    assert taken == sent, (said, {k: c[k] for k in ("messages", "shed", "lost")})
+    assert "waiting for the twin to take the last" in said  # it was behind, and said so

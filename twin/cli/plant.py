@@ -25,6 +25,7 @@ from .common import add_parameters_arg, non_negative_float, positive_float
 from .common import speed_rpm as speed_rpm_type
 from .common import speedup as speedup_type
 from .live import StopFlag
+from .plant_receipt import TwinReceipt
 from .sensor_args import add_sensor_model_args, sensor_model_from_args
 from .zenoh_links import add_zenoh_args, open_session, unreachable_reason, zenoh_config
 
@@ -117,11 +118,13 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
     stop = (stop or StopFlag()).install()
     pubs: dict[str, bz.Publisher] = {}
     token = None
+    receipt = None
     sent = 0
     seqs: dict[str, int] = {}  # messages sent per stream, the next seq
     try:
         for topic in ("drive/speed", "drive/torque", "sensors/accel", "truth/state"):
             pubs[topic] = bz.Publisher(session, f"{args.prefix}/{topic}", block=True)
+        receipt = TwinReceipt(session, args.prefix)
         token = bz.declare_liveliness_token(session, bz.alive_key(args.prefix, "plant"))
         print(f"twin plant: {what}; prefix {args.prefix}; waiting for a twin", file=out,
               flush=True)
@@ -138,6 +141,7 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
         # A moment for the twin's other subscribers (declared together) to be matched too.
         for topic in ("drive/speed", "drive/torque"):
             pubs[topic].wait_for_subscribers(1.0)
+        receipt.take_baseline()
         print("twin plant: publishing", file=out, flush=True)
         t_wall0 = time.monotonic()
         t_data0: int | None = None
@@ -166,9 +170,10 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
         per_stream = ", ".join(f"{n} {topic}" for topic, n in seqs.items())
         print(f"twin plant: sent {sent} messages in {time.monotonic() - t_wall0:.1f} s "
               f"({per_stream})", file=out, flush=True)
-        # Let the last messages leave before the token (and the session) go.
-        time.sleep(0.2)
+        _linger(receipt, sent, stop, out)
     finally:
+        if receipt is not None:
+            receipt.close()
         if token is not None:
             token.undeclare()
         for p in pubs.values():
@@ -176,6 +181,22 @@ def publish_drive(args: argparse.Namespace, *, out=None, stop: StopFlag | None =
         stop.restore()
         session.close()
     return sent
+
+
+def _linger(receipt: TwinReceipt, sent: int, stop: StopFlag, out) -> None:
+    """Keep the session open until the twin has taken every message still queued for it
+    (``twin.cli.plant_receipt``): closing it earlier drops them uncounted."""
+    def waiting(missing: int) -> None:
+        print(f"twin plant: waiting for the twin to take the last {missing} messages (it is "
+              "behind)", file=out, flush=True)
+
+    confirmed = receipt.wait_taken(sent, stop, waiting)
+    if confirmed is None:
+        time.sleep(0.2)  # no twin status heard: a moment for the last messages to leave
+    elif confirmed < sent and not stop():
+        print(f"twin plant: warning: the twin accounts for {confirmed} of the {sent} messages "
+              f"sent; it stopped taking them, so the last {sent - confirmed} may be lost",
+              file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
