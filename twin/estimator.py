@@ -73,14 +73,14 @@ from .model import N_AUX, N_STATE, SEG_H, SEG_W0, Model, build_model
 from .parallel_kernels import blas_on_one_thread, propagate_points  # the points on both cores
 from .params import SystemParams
 from .simulation import static_equilibrium
+from .step_limit import stable_tuning
 from .tracking import TrackerOutput, twin_state_from
 
 __all__ = ["VirtualSensor", "EstimatorTuning", "FilterCounters", "Health", "BatchedUKF",
            "CachedSimplexSigmaPoints", "robust_sqrt", "I_THETA", "project_on_span"]
 
 LN_MIN, LN_MAX = -10.0, 4.0
-"""Bounds of the logarithms seen by the model: a sigma point far out in the tail must not
-hand the model a bearing of 0.5 mm clearance (c_prior e^4) or none at all."""
+"""Bounds of the logarithms seen by the model: no sigma point hands it 0.5 mm (c_prior e^4)."""
 PUBLISHED_LN_MAX = LN_MAX + 3.0  # in the published clearance (11 mm): unphysical, finite
 PARAMETER_LN_BOUND = 1.5
 """Bound of ln(value / nominal) seen by the model (a factor 0.22-4.5): a point in the tail must
@@ -90,11 +90,11 @@ RATTLE_HOLD_S = 0.5
 correction skipped), the twin publishes what no data bounds: the clearance's prior (10 +-
 10 um, as a lognormal 16.5 +- 21.7 um) and, added to the centre distance's std as its model
 error, ``EstimatorTuning.held_center_distance_std_m`` (120 um); health is ``degraded``. At
-6000 rpm (plant equal to the model, truth 17 um) three cycles in four are skipped, and the
-filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at a 1-2 um std) were
-covered 0 % and 18 % of the time. Chaos is intermittently predictable, so the calm cycles
-between count too. The filter itself keeps learning: holding the clearance at its prior let
-the points' clearances span 0.2-500 um and threw the centre distance millimetres off."""
+6000 rpm (plant equal to the model, truth 17 um) three cycles in four are skipped; the
+filter's own 1.73 +- 0.15 um and centre distance (57 um RMS off at 1-2 um) were covered 0 %
+and 18 % of the time. The calm cycles between count too (chaos is intermittently
+predictable). The filter keeps learning: holding the clearance at its prior let the points'
+clearances span 0.2-500 um and threw the centre distance millimetres off."""
 
 
 class VirtualSensor(FilterLifecycle):
@@ -113,8 +113,8 @@ class VirtualSensor(FilterLifecycle):
                  *, sample_period_s: float = 1e-4, antialias: tuple[float, int] | None = None
                  ) -> None:
         self.model = model
-        self.tuning = tu = EstimatorTuning() if tuning is None else tuning
-        self.sample_period_s = float(sample_period_s)
+        self.sample_period_s = float(sample_period_s)  # and a step the gearbox allows:
+        self.tuning = tu = stable_tuning(tuning or EstimatorTuning(), model, y0, sample_period_s)
         self.antialias = None if antialias is None else AntiAliasFilter(  # (Hz, order)
             *antialias, 1.0 / self.sample_period_s)
         self.scale = np.concatenate((np.full(5, tu.position_scale_m),

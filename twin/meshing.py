@@ -102,11 +102,11 @@ def table_lookup(table: np.ndarray, u_min: float, inv_spacing: float, u: float) 
     """
     n = table.shape[0]
     f = (u - u_min) * inv_spacing
-    if f <= 0.0:
+    if not f > 0.0:  # also NaN, which int() would turn into an index far outside the table
         return table[0]
-    i = int(f)
-    if i >= n - 1:
+    if f >= n - 1:
         return table[n - 1]
+    i = int(f)
     w = f - i
     return table[i] * (1.0 - w) + table[i + 1] * w
 

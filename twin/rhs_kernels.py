@@ -111,11 +111,35 @@ def small_atan2(y: float, x: float) -> float:
     return math.atan2(y, x)
 
 
+MAX_PAIRS_IN_CONTACT = 4
+"""More tooth pairs than a spur mesh can have in contact at once (contact ratio < 2.5)."""
+PAIR_INDEX_BOUND = 2.0**50
+"""Largest |pair index| taken from a phase; a float beyond it (or NaN) is no phase at all."""
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def pair_range(a_lo: float, a_hi: float) -> tuple[int, int]:
+    """The pairs j_lo..j_hi whose indices lie in [a_lo, a_hi], at most
+    ``MAX_PAIRS_IN_CONTACT``; none, (0, -1), for a NaN or an index beyond
+    ``PAIR_INDEX_BOUND``. The bounds are checked on the floats: converting one beyond the
+    integers is undefined in LLVM, and a state thrown metres off by an unstable step (a lighter
+    gearbox at the twin's 100 us) made the pair loop run for 2^63 iterations, hanging the
+    twin where no signal reaches it."""
+    if not (-PAIR_INDEX_BOUND < a_lo < PAIR_INDEX_BOUND
+            and -PAIR_INDEX_BOUND < a_hi < PAIR_INDEX_BOUND):
+        return 0, -1
+    j_lo = int(math.ceil(a_lo))
+    j_hi = int(math.floor(a_hi))
+    if j_hi - j_lo >= MAX_PAIRS_IN_CONTACT:
+        j_hi = j_lo + MAX_PAIRS_IN_CONTACT - 1
+    return j_lo, j_hi
+
+
 @njit(cache=True, error_model="numpy")
 def contact_set(v_in: float, v_out: float, z_p: float) -> tuple[int, int]:
     """Indices j_lo..j_hi of the tooth pairs in contact for the phases of ``contact_phases``."""
     pitch = 2.0 * math.pi / z_p
-    return int(math.ceil(v_out / pitch)), int(math.floor(v_in / pitch))
+    return pair_range(v_out / pitch, v_in / pitch)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -273,10 +297,6 @@ def contact_accelerations(y: np.ndarray, dy: np.ndarray, phi: float, w: float, w
     return u_dd - l_dd / (P[RBP] * s_al), u_dd, d_dd - b_dd, -(d_dd + b_dd)
 
 
-MAX_PAIRS_IN_CONTACT = 4
-"""More tooth pairs than a spur mesh can have in contact at once (contact ratio < 2.5)."""
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def mesh_stiffness(big_u: float, l_sin_al: float, P: np.ndarray, comp_p: np.ndarray,
                    comp_g: np.ndarray, j_lo: int, j_hi: int, auto_set: bool):
@@ -291,11 +311,8 @@ def mesh_stiffness(big_u: float, l_sin_al: float, P: np.ndarray, comp_p: np.ndar
     u_lo = (l_sin_al - P[GTIP]) * P[IRBP]
     pitch = 2.0 * math.pi / P[ZP]
     if auto_set:
-        j_lo = int(math.ceil((big_u - P[UEND]) / pitch))
-        j_hi = int(math.floor((big_u - u_lo) / pitch))
-    if not float(j_hi) - float(j_lo) < MAX_PAIRS_IN_CONTACT:  # also NaN and int overflow
-        # only a state far off the physical range (a NaN or a huge phase) gets here: cap
-        # the pairs so that the sum cannot run for 2^63 iterations
+        j_lo, j_hi = pair_range((big_u - P[UEND]) / pitch, (big_u - u_lo) / pitch)
+    elif j_hi - j_lo >= MAX_PAIRS_IN_CONTACT:
         j_hi = j_lo + MAX_PAIRS_IN_CONTACT - 1
     k_m = 0.0
     for j in range(j_lo, j_hi + 1):

@@ -222,3 +222,41 @@ def test_accelerations_solve_the_full_mass_matrix(rho):
     m = np.diag([mp, mp, mg, mg, d_s])
     m[:4, 4] = m[4, :4] = c
     assert dy[5:] == pytest.approx(np.linalg.solve(m, f), rel=1e-12)
+
+
+FAR_OFF_STATES = r"""
+import sys
+import numpy as np
+from twin.integrate import advance_segment
+from twin.layout import A_NPAIRS, make_segments
+from twin.model import AUTO_FLANK, N_AUX, N_STATE, build_model, rhs
+from twin.params import song2025
+m = build_model(song2025())
+seg = make_segments(np.array([1e-4]), np.array([52.36]), 104.7, 104.7, 293.0, 293.0, 477.0,
+                    477.0)[0]
+rng = np.random.default_rng(7)
+dy, aux = np.empty(N_STATE), np.empty(N_AUX)
+for n in range(3000):
+    y = rng.normal(size=N_STATE) * 10.0 ** rng.uniform(-6.0, 300.0)
+    if n % 7 == 0:
+        y[rng.integers(N_STATE)] = (np.nan, np.inf, -np.inf)[n % 3]
+    rhs(0.0, y, seg, m.P, m.comp_p, m.comp_g, 1e-5, 0, -1, True, AUTO_FLANK, dy, aux)
+    assert aux[A_NPAIRS] <= 4.0  # never more pairs than a mesh can have
+    if n % 10 == 0:
+        advance_segment(y.copy(), seg, m.P, m.comp_p, m.comp_g, 1e-5, 1e-4)
+print("bounded")
+"""
+
+
+def test_far_off_states_cost_one_evaluation_each_however_far():
+    """A state metres off (an unstable step on a lighter gearbox threw the twin's start state
+    there) or NaN: the right-hand side and a step return at once. The phases of such states
+    used to turn into integers beyond int64, undefined in LLVM, and the tooth-pair loop then
+    ran for about 2^63 iterations (``rhs_kernels.pair_range``). Run apart, so that a
+    regression fails on the timeout instead of hanging the suite."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", FAR_OFF_STATES], capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0 and "bounded" in res.stdout, res.stderr[-2000:]
