@@ -20,7 +20,9 @@ Entity tree (``<source>`` is ``twin``, ``truth`` or ``estimate``)::
 Each command sends the blueprint of what it logs (:func:`live_blueprint`,
 :func:`simulate_blueprint`, :func:`record_blueprint`), so that no panel stays empty.
 
-``band_lo``/``band_hi`` are ``estimate -/+ band_sigma * std`` (default 2 sigma, ~95 %).
+``band_lo``/``band_hi`` are ``estimate -/+ band_sigma * std`` (default 2 sigma, ~95 %); for
+the quantities that cannot be negative and that the filter carries as logarithms
+(``LOGNORMAL_FIELDS``), the same quantiles of the lognormal with that mean and std.
 """
 
 from __future__ import annotations
@@ -99,6 +101,10 @@ DIRECT_PATHS: dict[str, str] = {
 """Names logged at a fixed entity path."""
 
 SOURCES = ("twin", "truth", "estimate")
+LOGNORMAL_FIELDS = frozenset({"bearing_clearance_m", "hertz_constant_N_per_m1p5",
+                              "support_stiffness_N_per_m"})
+"""Estimated as logarithms (twin.estimator), so positive: their band is the lognormal's. The
+clearance's prior, 16.5 +- 21.6 um, had a band from -26.7 um up; it is 1.35-73.9 um."""
 NOT_PLOTTED = frozenset({"t_ns", "seq"})
 """Fields that are no quantity: the time axis itself, and the wire's sequence numbers (what
 they tell, messages lost, is counted in the status). A live plant numbers every message: as
@@ -169,6 +175,21 @@ def entity_for(name: str) -> str:
         f"{SOURCES + ('status', 'drive', 'sensors')} and a field of twin.signals, "
         "or a literal path starting with '/'"
     )
+
+
+def band(mean: np.ndarray, std: np.ndarray, k: float, lognormal: bool
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """mean -/+ k std, or for a ``lognormal`` quantity exp(mu -/+ k s) of the lognormal with
+    that mean and std (where the mean is positive)."""
+    lo, hi = mean - k * std, mean + k * std
+    if lognormal:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s2 = np.log1p((std / mean) ** 2)
+            mu = np.log(mean) - 0.5 * s2
+            ok = (mean > 0.0) & np.isfinite(s2)
+            lo = np.where(ok, np.exp(mu - k * np.sqrt(s2)), lo)
+            hi = np.where(ok, np.exp(mu + k * np.sqrt(s2)), hi)
+    return lo, hi
 
 
 def _time_column(times_ns: np.ndarray) -> rr.TimeColumn:
@@ -368,7 +389,8 @@ class RerunLogger:
             group = FIELD_GROUPS[base]
             unit = _unit_of(base)
             k = self.band_sigma
-            for leaf, vals in (("band_lo", mean - k * std), ("band_hi", mean + k * std)):
+            lo, hi = band(mean, std, k, base in LOGNORMAL_FIELDS)
+            for leaf, vals in (("band_lo", lo), ("band_hi", hi)):
                 path = f"{group}/{leaf}"
                 label = f"estimate {'-' if leaf == 'band_lo' else '+'} {k:g} sigma"
                 self._style(path, f"{label} ({unit})" if unit else label, _COLORS[leaf])

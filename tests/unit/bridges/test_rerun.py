@@ -397,3 +397,18 @@ def test_killed_writer_rrd_is_still_readable(tmp_path):
     assert contents.recovered
     times, values = br.read_series(path)["/a"]
     np.testing.assert_array_equal(times, np.arange(3000) * 1000)
+
+
+def test_positive_quantities_get_the_lognormal_band():
+    """The clearance's prior, 16.49 +- 21.61 um (ln c ~ N(ln 10 um, 1)): its 2-sigma band is
+    10 um e^-2 .. 10 um e^2, not one that reaches -26.7 um; a tight estimate's band is
+    mean -/+ 2 std to first order; the centre distance keeps the Gaussian band."""
+    mean = np.array([10e-6 * math.exp(0.5), 17e-6])
+    std = np.array([10e-6 * math.exp(0.5) * math.sqrt(math.e - 1.0), 0.15e-6])
+    lo, hi = br.band(mean, std, 2.0, "bearing_clearance_m" in br.LOGNORMAL_FIELDS)
+    np.testing.assert_allclose([lo[0], hi[0]], [10e-6 * math.exp(-2.0), 10e-6 * math.exp(2.0)],
+                               rtol=1e-12)
+    np.testing.assert_allclose([lo[1], hi[1]], [17e-6 - 0.3e-6, 17e-6 + 0.3e-6], rtol=1e-3)
+    assert "center_distance_m" not in br.LOGNORMAL_FIELDS
+    lo, hi = br.band(np.array([0.2]), np.array([1e-3]), 2.0, False)
+    assert (lo[0], hi[0]) == (0.2 - 2e-3, 0.2 + 2e-3)
