@@ -37,6 +37,9 @@ on song2025's variants (``bench/bench_mismatch.py``), whose fastest modes lie wi
 it (K_b x0.64-1.25, support x1.4, a pinion 20 % lighter)."""
 MESH_PHASES = 12
 """Phases of one mesh period at which the Jacobian is taken."""
+SLOW_STEPS_FRACTION = 0.25
+"""Points' steps shorter than this fraction of the default are said as a warning: the
+propagation, most of a cycle's work, then costs four times as much or more."""
 
 
 def fastest_mode_rad_s(model: Model, y0: np.ndarray, clearance_m: float) -> float:
@@ -86,6 +89,8 @@ def gearbox_steps(sigma_s: float, reference_s: float, fastest_rad_s: float,
         sigma_s = even_step_s(sigma_s * f * f, sample_period_s)
     if f < 1.0 and reference_s == defaults[1] and reference_s > 0.0:
         reference_s = even_step_s(reference_s * f, sample_period_s)
+    if f < 1.0 and reference_s > 0.0:  # the points never finer than the reference
+        sigma_s = max(sigma_s, reference_s)
     if fastest_rad_s > 0.0 and sigma_s * fastest_rad_s > STABLE_STEP_RATIO:
         sigma_s = even_step_s(STABLE_STEP_RATIO / fastest_rad_s, sample_period_s)
     return sigma_s, reference_s
@@ -99,10 +104,12 @@ def stable_tuning(tuning, model: Model, y0: np.ndarray, sample_period_s: float):
                                          fastest, sample_period_s, defaults)
     if (sigma_s, reference_s) == (tuning.sigma_max_step_s, tuning.reference_max_step_s):
         return tuning
-    log.info("this gearbox's fastest mode, %.0f Hz, is faster than song2025's %.0f Hz: sigma "
-             "points step %.3g us (was %.3g), reference %.3g us (was %.3g)",
-             fastest / (2.0 * math.pi), TUNED_FASTEST_RAD_S / (2.0 * math.pi), sigma_s * 1e6,
-             tuning.sigma_max_step_s * 1e6, reference_s * 1e6,
-             tuning.reference_max_step_s * 1e6)
+    slow = sigma_s < SLOW_STEPS_FRACTION * defaults[0]
+    (log.warning if slow else log.info)(
+        "this gearbox's fastest mode, %.0f Hz, is faster than song2025's %.0f Hz: sigma points "
+        "step %.3g us (was %.3g), reference %.3g us (was %.3g)%s", fastest / (2.0 * math.pi),
+        TUNED_FASTEST_RAD_S / (2.0 * math.pi), sigma_s * 1e6, tuning.sigma_max_step_s * 1e6,
+        reference_s * 1e6, tuning.reference_max_step_s * 1e6,
+        "; the virtual sensor will run several times slower than on song2025" if slow else "")
     return dataclasses.replace(tuning, sigma_max_step_s=sigma_s,
                                reference_max_step_s=reference_s)

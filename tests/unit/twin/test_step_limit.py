@@ -70,3 +70,27 @@ def test_a_chosen_step_is_kept_unless_rk4_would_be_unstable(fastest):
 
 def test_the_default_steps_are_stable_on_the_tuned_gearbox():
     assert DEFAULTS[0] * TUNED_FASTEST_RAD_S < STABLE_STEP_RATIO < 2.0 * np.sqrt(2.0)
+
+
+def test_a_far_faster_gearbox_never_steps_its_points_finer_than_its_reference():
+    """f = 0.01 (a mode 100 times song2025's): f^2 alone would ask for 0.01 us points, finer
+    than the 0.083 us reference they are corrected by; they step as the reference, within
+    RK4's stability."""
+    fastest = TUNED_FASTEST_RAD_S * 100.0
+    sigma, ref = gearbox_steps(*DEFAULTS, fastest, 1e-4, DEFAULTS)
+    assert ref == pytest.approx(1e-4 / 1200)
+    assert sigma == ref and sigma * fastest <= STABLE_STEP_RATIO
+
+
+def test_a_much_faster_gearbox_is_a_warning(caplog):
+    d = json.loads(song2025().to_json())
+    for k in ("mass_pinion_kg", "mass_gear_kg", "inertia_pinion_kgm2", "inertia_gear_kgm2"):
+        d["gears"][k] *= 0.05  # modes about 4.5 times faster
+    p = SystemParams.from_dict(d)
+    model = build_model(p)
+    y0 = static_equilibrium(model, 300.0, 300.0, 10e-6)
+    with caplog.at_level("INFO", logger="twin.step_limit"):
+        tu = stable_tuning(EstimatorTuning(), model, y0, 1e-4)
+    assert tu.sigma_max_step_s < 0.25 * DEFAULTS[0]
+    assert [r.levelname for r in caplog.records] == ["WARNING"]
+    assert "several times slower" in caplog.records[0].getMessage()
