@@ -47,11 +47,10 @@ def fastest_mode_rad_s(model: Model, y0: np.ndarray, clearance_m: float) -> floa
     ``MESH_PHASES`` phases of one mesh period."""
     y0 = np.asarray(y0, dtype=float)
     dy_p, dy_m, aux = np.empty(N_STATE), np.empty(N_STATE), np.empty(N_AUX)
-    pitch = 2.0 * math.pi / model.P[ZP]
+    phases = np.arange(MESH_PHASES) * (2.0 * math.pi / model.P[ZP] / MESH_PHASES)
     fastest = 0.0
-    for phi in np.arange(MESH_PHASES) * pitch / MESH_PHASES:
-        seg = make_segments(np.array([1e-4]), np.array([phi]), 100.0, 100.0, 0.0, 0.0, 0.0,
-                            0.0)[0]
+    for seg in make_segments(np.full(MESH_PHASES, 1e-4), phases, 100.0, 100.0, 0.0, 0.0, 0.0,
+                             0.0):
         jac = np.empty((N_STATE, N_STATE))
         for j in range(N_STATE):
             h = 1e-9 if j < 5 else 1e-6  # m (or m of s) and m/s
@@ -85,12 +84,13 @@ def gearbox_steps(sigma_s: float, reference_s: float, fastest_rad_s: float,
     f = TUNED_FASTEST_RAD_S / fastest_rad_s if fastest_rad_s > 0.0 else 1.0
     if f * TUNED_MARGIN >= 1.0:
         f = 1.0
-    if f < 1.0 and sigma_s == defaults[0]:
-        sigma_s = even_step_s(sigma_s * f * f, sample_period_s)
-    if f < 1.0 and reference_s == defaults[1] and reference_s > 0.0:
-        reference_s = even_step_s(reference_s * f, sample_period_s)
-    if f < 1.0 and reference_s > 0.0:  # the points never finer than the reference
-        sigma_s = max(sigma_s, reference_s)
+    if f < 1.0:
+        if sigma_s == defaults[0]:
+            sigma_s = even_step_s(sigma_s * f * f, sample_period_s)
+        if reference_s > 0.0:
+            if reference_s == defaults[1]:
+                reference_s = even_step_s(reference_s * f, sample_period_s)
+            sigma_s = max(sigma_s, reference_s)  # the points never finer than the reference
     if fastest_rad_s > 0.0 and sigma_s * fastest_rad_s > STABLE_STEP_RATIO:
         sigma_s = even_step_s(STABLE_STEP_RATIO / fastest_rad_s, sample_period_s)
     return sigma_s, reference_s

@@ -472,25 +472,31 @@ def test_live_ukf_estimates_equal_the_replay_of_the_same_messages():
     assert sink.states == replay.states
 
 
+def _plant_into_twin(prefix: str, twin_args: tuple, plant_args: tuple, plant_timeout_s: float
+                     ) -> tuple[dict, str]:
+    """A ``twin run --exit-when-plant-leaves --json`` fed by a simulated constant-speed
+    ``twin plant``, both processes over loopback: (the twin's summary, the plant's stdout)."""
+    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
+    with _proc("-m", "twin.cli", "run", "--listen", endpoint, "--prefix", prefix, *twin_args,
+               "--exit-when-plant-leaves", "--json") as twin, \
+            _proc("-m", "twin.cli", "plant", "--connect", endpoint, "--prefix", prefix,
+                  "--profile", "constant", *plant_args) as plant:
+        assert twin.stdout.readline().startswith("twin run: ready")
+        assert plant.wait(plant_timeout_s) == 0, plant.stderr.read()
+        assert twin.wait(plant_timeout_s / 2) == 0, twin.stderr.read()
+        return json.loads(twin.stdout.read()), plant.stdout.read()
+
+
 def test_live_plant_drive_is_in_the_rerun_log_whole(tmp_path):
     """The simulated plant numbers every message (``seq``); the twin's Rerun log must hold
     its whole drive all the same (``drive/seq`` once had no entity path: the Rerun sink of
     every live twin dropped everything it was given, counted as ``write_error``)."""
     from bridges.rerun_log import entity_for, read_series
 
-    prefix = "test/liverrd"
-    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
     rrd = tmp_path / "live.rrd"
-    with _proc("-m", "twin.cli", "run", "--listen", endpoint, "--prefix", prefix,
-               "--estimator", "none", "--rrd", str(rrd), "--exit-when-plant-leaves",
-               "--json") as twin, \
-            _proc("-m", "twin.cli", "plant", "--connect", endpoint, "--prefix", prefix,
-                  "--profile", "constant", "--speed-rpm", "2000", "--duration-s", "1",
-                  "--speedup", "2", "--wait-s", "30") as plant:
-        assert twin.stdout.readline().startswith("twin run: ready")
-        assert plant.wait(60) == 0, plant.stderr.read()
-        assert twin.wait(30) == 0, twin.stderr.read()
-        summary = json.loads(twin.stdout.read())
+    summary, _said = _plant_into_twin(
+        "test/liverrd", ("--estimator", "none", "--rrd", str(rrd)),
+        ("--speed-rpm", "2000", "--duration-s", "1", "--speedup", "2", "--wait-s", "30"), 60)
     assert summary["blocks"] == 100 and summary["lost"]["messages"] == 0
     assert summary["sinks"]["rerun"]["dropped_by_reason"] == {}
     series = read_series(rrd)
@@ -504,18 +510,9 @@ def test_a_plant_ahead_of_its_twin_stays_until_every_message_is_taken(tmp_path):
     queued for the twin (89 accelerometer blocks of 37,203 messages at 4x), and no later
     message revealed their gap. The plant now stays until the twin's status accounts for
     all it sent, and the twin's books balance against the plant's count."""
-    prefix = "test/ahead"
-    endpoint = bz.loopback_endpoint(bz.free_loopback_port())
-    with _proc("-m", "twin.cli", "run", "--listen", endpoint, "--prefix", prefix,
-               "--exit-when-plant-leaves", "--json") as twin, \
-            _proc("-m", "twin.cli", "plant", "--connect", endpoint, "--prefix", prefix,
-                  "--profile", "constant", "--speed-rpm", "3500", "--duration-s", "10",
-                  "--speedup", "10", "--wait-s", "60") as plant:
-        assert twin.stdout.readline().startswith("twin run: ready")
-        assert plant.wait(120) == 0, plant.stderr.read()
-        assert twin.wait(60) == 0, twin.stderr.read()
-        said = plant.stdout.read()
-        summary = json.loads(twin.stdout.read())
+    summary, said = _plant_into_twin(
+        "test/ahead", (),
+        ("--speed-rpm", "3500", "--duration-s", "10", "--speedup", "10", "--wait-s", "60"), 120)
     sent = int(said.split("sent ")[1].split(" messages")[0])
     assert sent == 10 * (3 * 1000 + 100) + 3  # speed, torque, truth at 1 kHz, 10 ms blocks
     c = summary

@@ -61,11 +61,11 @@ def test_faster_modes_shorten_the_default_steps_evenly_within_a_sample():
 def test_a_chosen_step_is_kept_unless_rk4_would_be_unstable(fastest):
     sigma, ref = gearbox_steps(80e-6, 0.0, fastest, 1e-4, DEFAULTS)
     assert ref == 0.0  # no reference stays none
-    assert sigma * fastest <= STABLE_STEP_RATIO or sigma == 80e-6
-    assert sigma == 80e-6 or (sigma * fastest <= STABLE_STEP_RATIO
-                              and np.isclose(1e-4 / sigma, round(1e-4 / sigma)))
     if 80e-6 * fastest <= STABLE_STEP_RATIO:
         assert sigma == 80e-6
+    else:  # cut, evenly within the sample
+        assert sigma * fastest <= STABLE_STEP_RATIO
+        assert np.isclose(1e-4 / sigma, round(1e-4 / sigma))
 
 
 def test_the_default_steps_are_stable_on_the_tuned_gearbox():
